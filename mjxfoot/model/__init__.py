@@ -1,0 +1,1 @@
+"""Model stack: MS-Human-700 lower body, the foot mesh, and the rigid/flex/flex-native variants."""

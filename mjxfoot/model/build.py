@@ -1,0 +1,175 @@
+"""One entry to the three model variants: `build(variant) -> BuiltModel`.
+
+- `rigid`: MS-Human-700's own foot contacts (skin capsules of calcaneus and toes).
+- `flex`: the deformable foot from MJX-supported parts (`flex_mjx`); runs in MJX and MuJoCo C.
+- `flex-native`: the paper's flexcomp foot (`flex_native`); MuJoCo C only, the reference.
+
+All three have the same 36 skeletal joints and 100 muscles in the same order; `BuiltModel` carries
+the index masks that separate the flex DoFs from the skeletal ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjxfoot import constants as c
+from mjxfoot.errors import MjxfootError, UnsupportedFeatureError
+from mjxfoot.model import foot_mesh as fm
+from mjxfoot.model import musculoskeletal as ms
+from mjxfoot.model.flex_mjx import add_mjx_foot
+from mjxfoot.model.flex_native import add_native_foot
+from mjxfoot.model.foot_params import FlexMjxParams, FootParams
+
+VARIANTS = ("rigid", "flex", "flex-native")
+MESH_DIR = ms.REPO_ROOT / "models"
+FOOT_MESH_FILE = "foot_{side}.obj"
+
+
+@dataclasses.dataclass(frozen=True)
+class FootPlacement:
+    """Pose of the foot-mesh frame in the calcaneus frame (MuJoCo pos and wxyz quat)."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class BuiltModel:
+    """A compiled variant and what code needs to know about it."""
+
+    variant: str
+    model: mujoco.MjModel
+    skeletal_qpos: np.ndarray  # [36] qpos indices of the skeletal joints, in the rigid model's order
+    skeletal_qvel: np.ndarray  # [36] qvel indices of the same joints
+    flex_qpos: np.ndarray  # qpos indices of the passive flex vertex DoFs (empty for rigid)
+    flex_qvel: np.ndarray
+    meshes: dict  # side -> FootMesh (flex variants only)
+
+    @property
+    def skeletal_joint_names(self) -> list[str]:
+        names = [self.model.joint(j).name for j in range(self.model.njnt)]
+        adr = list(self.model.jnt_qposadr)
+        return [names[adr.index(q)] for q in self.skeletal_qpos]
+
+
+def foot_meshes(mesh_dir: str | os.PathLike | None = None) -> dict[str, fm.FootMesh]:
+    """The right and left foot meshes: from `mesh_dir` (default models/) if there, else generated."""
+    root = Path(mesh_dir) if mesh_dir else MESH_DIR
+    meshes = {}
+    for side in c.SIDES:
+        path = root / FOOT_MESH_FILE.format(side=side)
+        meshes[side] = fm.load_obj(path, side) if path.exists() else fm.generate_foot_mesh(side)
+    return meshes
+
+
+def _rigid_sole(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.ndarray:
+    """World heel-back x, mid y and lowest z of the rigid foot's capsules at the current pose."""
+    pts = []
+    for name in c.RIGID_FOOT_GEOMS[side]:
+        g = model.geom(name).id
+        r, half = model.geom_size[g, :2]
+        axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
+        for s in (-1.0, 1.0):
+            pts.append(data.geom_xpos[g] + s * half * axis)
+    pts = np.array(pts)
+    r_max = max(model.geom_size[model.geom(n).id, 0] for n in c.RIGID_FOOT_GEOMS[side])
+    lows = [p[2] - model.geom_size[model.geom(n).id, 0] for p, n in
+            zip(pts, np.repeat(c.RIGID_FOOT_GEOMS[side], 2), strict=True)]
+    return np.array([pts[:, 0].min() - r_max, pts[:, 1].mean(), min(lows)])
+
+
+def foot_placement(model: mujoco.MjModel, side: str, mesh: fm.FootMesh) -> FootPlacement:
+    """Place the mesh so its sole takes the rigid foot's ground contact at the `init` pose.
+
+    Heel back, mid-line and sole bottom of the mesh go where the rigid capsules have them; the
+    mesh's x forward / z up are the world's at that pose (the foot is flat there).
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
+    mujoco.mj_kinematics(model, data)
+    body = model.body(c.CALCANEUS_BODY[side]).id
+    rot = data.xmat[body].reshape(3, 3)  # calcaneus -> world
+    world_origin = _rigid_sole(model, data, side) - mesh.sole_point()
+    pos = rot.T @ (world_origin - data.xpos[body])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, rot.T.ravel())
+    return FootPlacement(pos, quat)
+
+
+def _disable_rigid_feet(spec: mujoco.MjSpec) -> None:
+    names = {n for side in c.SIDES for n in c.RIGID_FOOT_GEOMS[side]}
+    for geom in spec.geoms:
+        if geom.name in names:
+            geom.contype, geom.conaffinity = 0, 0
+
+
+def _indices(model: mujoco.MjModel, skeletal: list[str]) -> tuple[np.ndarray, ...]:
+    jq = np.array([model.joint(n).qposadr[0] for n in skeletal])
+    jv = np.array([model.joint(n).dofadr[0] for n in skeletal])
+    fq = np.setdiff1d(np.arange(model.nq), jq)
+    fv = np.setdiff1d(np.arange(model.nv), jv)
+    return jq, jv, fq, fv
+
+
+def build(
+    variant: str,
+    *,
+    model_dir: str | os.PathLike | None = None,
+    mesh_dir: str | os.PathLike | None = None,
+    foot: FootParams = FootParams(),
+    flex: FlexMjxParams = FlexMjxParams(),
+    solver: ms.SolverOptions = ms.SolverOptions(),
+) -> BuiltModel:
+    """Compile `variant` ('rigid', 'flex' or 'flex-native')."""
+    if variant not in VARIANTS:
+        raise MjxfootError(f"unknown model variant {variant!r}; choose one of {VARIANTS}")
+    spec = ms.make_mjx_ready(ms.load_spec(model_dir), solver)
+    rigid = spec.compile()
+    skeletal = [rigid.joint(j).name for j in range(rigid.njnt)]
+    meshes = {}
+    if variant != "rigid":
+        meshes = foot_meshes(mesh_dir)
+        _disable_rigid_feet(spec)
+        for side in c.SIDES:
+            place = foot_placement(rigid, side, meshes[side])
+            if variant == "flex":
+                add_mjx_foot(spec, side, meshes[side], place.pos, place.quat, foot, flex)
+            else:
+                path = Path(mesh_dir or MESH_DIR) / FOOT_MESH_FILE.format(side=side)
+                if not path.exists():
+                    path = fm.save_obj(meshes[side], path)
+                add_native_foot(spec, side, meshes[side], path.resolve(), place.pos, place.quat,
+                                foot)
+    model = spec.compile()
+    model.key_qpos[:] = 0.0
+    model.key_qpos[:, _indices(model, skeletal)[0]] = rigid.key_qpos
+    return BuiltModel(variant, model, *_indices(model, skeletal), meshes)
+
+
+def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
+    """Fail loudly on model features MJX's JAX backend would drop or get wrong."""
+    problems = []
+    if model.nflex:
+        problems.append(f"{model.nflex} flex object(s) (use the 'flex' variant, not 'flex-native')")
+    if model.opt.noslip_iterations:
+        problems.append("noslip solver iterations (MJX ignores them; set noslip_iterations=0)")
+    if np.any(model.geom_condim > 3):
+        problems.append("contacts with condim > 3 (torsional/rolling friction)")
+    if problems:
+        raise UnsupportedFeatureError(f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
+
+
+def to_mjx(built: BuiltModel):
+    """The MJX model of a built variant (raises UnsupportedFeatureError for flex-native)."""
+    check_mjx_supported(built.model, f"variant {built.variant!r}")
+    from mjxfoot.mjx_import import mjx
+
+    try:
+        return mjx.put_model(built.model)
+    except NotImplementedError as err:
+        raise UnsupportedFeatureError(f"variant {built.variant!r}: MJX rejects it: {err}") from err

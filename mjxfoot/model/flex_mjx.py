@@ -1,0 +1,117 @@
+"""The deformable foot from MJX-supported parts (MJX's JAX backend has no flex).
+
+The same vertices, masses and radial axes as `flexcomp dof="radial"` makes (one small body per free
+vertex with a slide joint along its radial direction), pinned vertices as sites on the foot's root
+body, and each mesh edge as a spatial tendon between two vertex sites whose length is held either
+by a tendon equality (the same constraint, row for row, as the native flex edge equality) or by a
+spring-damper. Only vertices near the sole carry a contact sphere. docs/flex_approximation.md
+compares the choices against `flex-native`.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjxfoot import constants as c
+from mjxfoot.model.flex_native import tie_vertices
+from mjxfoot.model.foot_mesh import FootMesh
+from mjxfoot.model.foot_params import FlexMjxParams, FootParams
+
+
+def free_vertices(mesh: FootMesh, flex: FlexMjxParams) -> np.ndarray:
+    """Boolean [V]: vertices that get a radial DoF (not on the rim, not above `dof_height`)."""
+    free = np.ones(len(mesh.vertices), bool)
+    free[mesh.rim] = False
+    if flex.dof_height is not None:
+        free &= mesh.vertices[:, 2] - mesh.vertices[:, 2].min() <= flex.dof_height
+    return free
+
+
+def _vertex_inertia(params: FootParams, n_vertices: int) -> tuple[float, np.ndarray]:
+    mass = params.mass / n_vertices  # flexcomp spreads `mass` evenly over all vertices
+    return mass, np.full(3, 0.4 * mass * params.vertex_radius**2)
+
+
+def _add_vertex(root, side, i, pos, params, mass, inertia, collide):
+    body = root.add_body(name=c.side_name(c.VERTEX_BODY, side, i), pos=pos, mass=mass,
+                         inertia=inertia, explicitinertial=True)
+    body.add_joint(name=c.side_name(c.VERTEX_JOINT, side, i), type=mujoco.mjtJoint.mjJNT_SLIDE,
+                   axis=pos / np.linalg.norm(pos), limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+                   damping=0.0, armature=params.radial_armature, stiffness=0.0)
+    body.add_site(name=c.side_name(c.VERTEX_BODY, side, i), pos=[0, 0, 0], group=4)
+    if collide:
+        body.add_geom(name=c.side_name(c.VERTEX_GEOM, side, i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                      size=[params.vertex_radius, 0, 0], contype=0, conaffinity=1, condim=3,
+                      priority=1, friction=[params.friction, 0.005, 0.0001],
+                      solref=params.solref, solimp=params.solimp, mass=0, density=0,
+                      rgba=[0.85, 0.6, 0.5, 1])
+
+
+def _edge_spring(mesh: FootMesh, free: np.ndarray, params: FootParams, mass: float):
+    """Stiffness and damping [E] of spring edges matched to the equality they replace.
+
+    A soft equality row gives a force d / A * (a_ref - a0), A its inverse effective mass, so the
+    matching spring is k = d |solref_k| / A, b = d |solref_b| / A with d = solimp's dmax. A vertex
+    shares that acceleration budget with its other edges, so each edge is divided by the mean
+    valence of its two vertices: this keeps the explicit tendon damping stable at 2 ms.
+    """
+    v, e = mesh.vertices, mesh.edges()
+    u = v[e[:, 1]] - v[e[:, 0]]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    axes = v / np.linalg.norm(v, axis=1, keepdims=True)
+    inv_w = sum(free[e[:, k]] * np.sum(u * axes[e[:, k]], axis=1) ** 2 for k in (0, 1)) / (
+        mass + params.radial_armature)
+    valence = np.bincount(e.ravel(), minlength=len(v))
+    share = 0.5 * (valence[e[:, 0]] + valence[e[:, 1]])
+    d = params.solimp[1]
+    scale = d / np.maximum(inv_w, 1e-9) / share
+    return -params.solref[0] * scale, -params.solref[1] * scale
+
+
+def add_mjx_foot(spec, side, mesh, pos, quat, params: FootParams, flex: FlexMjxParams) -> None:
+    """Attach the MJX-ready foot to the calcaneus of `side` at (pos, quat) in its frame."""
+    root = spec.body(c.CALCANEUS_BODY[side]).add_body(name=f"{side}_footroot", pos=pos, quat=quat)
+    free = free_vertices(mesh, flex)
+    mass, inertia = _vertex_inertia(params, len(mesh.vertices))
+    root.mass, root.inertia, root.explicitinertial = mass * (~free).sum(), inertia, True
+    sole = mesh.vertices[:, 2].min()
+    for i, p in enumerate(mesh.vertices):
+        if free[i]:
+            _add_vertex(root, side, i, p, params, mass, inertia,
+                        collide=p[2] - sole <= flex.contact_height)
+        else:
+            root.add_site(name=c.side_name(c.PIN_SITE, side, i), pos=p, group=4)
+    _add_edges(spec, side, mesh, free, params, flex, mass)
+    for v in tie_vertices(mesh, params):
+        if free[v]:
+            spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, data=np.zeros(12),
+                              name1=c.side_name(c.VERTEX_JOINT, side, int(v)),
+                              solref=params.tie_solref, solimp=params.solimp,
+                              name=c.side_name(c.VERTEX_TIE, side, int(v)))
+
+
+def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
+    edges = mesh.edges()
+    site = [c.side_name(c.VERTEX_BODY if free[i] else c.PIN_SITE, side, i)
+            for i in range(len(mesh.vertices))]
+    if flex.edges == "spring":
+        stiffness, damping = _edge_spring(mesh, free, params, mass)
+    elif flex.edges != "equality":
+        raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality' or 'spring'")
+    for k, (a, b) in enumerate(edges):
+        if not (free[a] or free[b]):
+            continue  # both ends on the bone: the edge cannot change length
+        name = c.side_name(c.EDGE_TENDON, side, k)
+        tendon = spec.add_tendon(name=name, group=4)
+        tendon.wrap_site(site[a])
+        tendon.wrap_site(site[b])
+        if flex.edges == "equality":
+            # data[0] = 0: hold the length the tendon has at qpos0, the rest shape.
+            spec.add_equality(type=mujoco.mjtEq.mjEQ_TENDON, name1=name, data=np.zeros(12),
+                              solref=params.solref, solimp=params.solimp)
+        else:
+            rest = float(np.linalg.norm(mesh.vertices[a] - mesh.vertices[b]))
+            tendon.stiffness = [float(stiffness[k]), 0.0, 0.0]  # linear spring
+            tendon.damping = [float(damping[k]), 0.0, 0.0]
+            tendon.springlength = [rest, rest]

@@ -1,0 +1,112 @@
+"""Find and load MS-Human-700's lower-body model, and make it ready for MJX.
+
+The Locomotion model already is the paper's lower body: 36 joints, 100 muscle-tendon actuators, the
+torso and arms welded (no DoF, no muscles). `make_mjx_ready` changes only what is listed in
+`docs/model.md`: geom margins, collision filtering, and solver options.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import mujoco
+
+from mjxfoot import constants as c
+from mjxfoot.errors import ModelFormatError, ModelNotFoundError
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+SHARED_MODEL_DIR = REPO_ROOT.parent / "shared" / "models" / "ms-human-700"
+
+_HOW_TO_GET = (
+    "pass --model-dir, set {env}=/path/to/ms-human-700, `pip install mujoco-menagerie` (downloads "
+    "'ms_human_700' once), or `git clone https://github.com/LNSGroup/MS-Human-700`"
+).format(env=c.MODEL_DIR_ENV)
+
+
+def _menagerie_dir() -> Path | None:
+    try:
+        import mujoco_menagerie  # optional: downloads the model once into its cache
+    except ImportError:
+        return None
+    robot = mujoco_menagerie.get(c.MENAGERIE_NAME)
+    root = Path(robot.path())
+    hits = sorted(root.rglob(c.MODEL_FILE))
+    return hits[0].parent if hits else None
+
+
+def find_model_dir(model_dir: str | os.PathLike | None = None) -> Path:
+    """Directory holding `MS-Human-700-Locomotion.xml`.
+
+    Order: the explicit argument, `$MJXFOOT_MSHUMAN_DIR`, `../shared/models/ms-human-700` seen from
+    the repository root, the `mujoco-menagerie` package. An explicit path that lacks the model is an
+    error rather than a fall-through, so a typo never silently loads another copy.
+    """
+    for origin, value in (("argument", model_dir), (c.MODEL_DIR_ENV, os.environ.get(c.MODEL_DIR_ENV))):
+        if value:
+            path = Path(value).expanduser()
+            if not (path / c.MODEL_FILE).is_file():
+                raise ModelNotFoundError(
+                    f"{c.MODEL_FILE} not found in {path} (from {origin}); point it at the "
+                    f"ms-human-700 folder, or {_HOW_TO_GET}"
+                )
+            return path
+    if (SHARED_MODEL_DIR / c.MODEL_FILE).is_file():
+        return SHARED_MODEL_DIR
+    found = _menagerie_dir()
+    if found is not None:
+        return found
+    raise ModelNotFoundError(f"MS-Human-700 model ({c.MODEL_FILE}) not found; {_HOW_TO_GET}")
+
+
+def load_spec(model_dir: str | os.PathLike | None = None) -> mujoco.MjSpec:
+    """The Locomotion model as an editable MjSpec (includes and meshes resolved from its folder)."""
+    path = find_model_dir(model_dir) / c.MODEL_FILE
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+        spec.compile()
+    except ValueError as err:  # MuJoCo reports parse and compile errors as ValueError
+        raise ModelFormatError(f"malformed MJCF {path}: {err}; restore the original file") from err
+    return spec
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """Solver settings for MJX (the original model asks Newton for 100 iterations)."""
+
+    iterations: int = 4
+    """Newton iterations per step; warm-started, 4 is within 1e-3 of converged (docs/model.md)."""
+    ls_iterations: int = 8
+    """Line-search iterations per Newton iteration."""
+    timestep: float = 0.002
+    """Physics step, s (500 Hz, as the paper)."""
+
+
+def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions()) -> mujoco.MjSpec:
+    """Edit `spec` in place so that MJX simulates it; returns it.
+
+    - geom margins 0 (MJX rejects margins on mesh pairs; the model used 1 mm everywhere);
+    - collisions: the foot contacts against the floor only. The pelvis/sacrum/skull meshes touch
+      the ground only after a fall (which ends an episode) and the leg skins only the other leg;
+      in MJX every candidate pair costs constraint rows in every world, active or not;
+    - Newton solver with few iterations, dense Jacobian, pyramidal cone.
+    """
+    foot = {n for side in c.SIDES for n in c.RIGID_FOOT_GEOMS[side]}
+    for geom in spec.geoms:
+        geom.margin = 0.0
+        geom.gap = 0.0
+        if geom.name == c.FLOOR_GEOM:
+            geom.contype, geom.conaffinity = 1, 1
+        elif geom.name in foot:
+            geom.contype, geom.conaffinity = 0, 1
+        else:
+            geom.contype, geom.conaffinity = 0, 0
+    opt = spec.option
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = solver.iterations
+    opt.ls_iterations = solver.ls_iterations
+    opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.timestep = solver.timestep
+    return spec
