@@ -20,9 +20,9 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 SHARED_MODEL_DIR = REPO_ROOT.parent / "shared" / "models" / "ms-human-700"
 
 _HOW_TO_GET = (
-    "pass --model-dir, set {env}=/path/to/ms-human-700, `pip install mujoco-menagerie` (downloads "
+    f"pass --model-dir, set {c.MODEL_DIR_ENV}=/path/to/ms-human-700, `pip install mujoco-menagerie` (downloads "
     "'ms_human_700' once), or `git clone https://github.com/LNSGroup/MS-Human-700`"
-).format(env=c.MODEL_DIR_ENV)
+)
 
 
 def _menagerie_dir() -> Path | None:
@@ -75,9 +75,10 @@ def load_spec(model_dir: str | os.PathLike | None = None) -> mujoco.MjSpec:
 class SolverOptions:
     """Solver settings for MJX (the original model asks Newton for 100 iterations)."""
 
-    iterations: int = 4
-    """Newton iterations per step; warm-started, 4 is within 1e-3 of converged (docs/model.md)."""
-    ls_iterations: int = 8
+    iterations: int = 8
+    """Newton iterations per step. Measured: 4 diverges within 60 ms under full random activation
+    (MuJoCo C, 2 ms step); 8 matches 100 (docs/model.md)."""
+    ls_iterations: int = 16
     """Line-search iterations per Newton iteration."""
     timestep: float = 0.002
     """Physics step, s (500 Hz, as the paper)."""

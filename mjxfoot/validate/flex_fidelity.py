@@ -12,9 +12,9 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from mjxfoot.constants import CALCANEUS_BODY
 from mjxfoot.model.foot_mesh import FootMesh
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
-from mjxfoot.constants import CALCANEUS_BODY
 from mjxfoot.validate.foot_rig import SIDE, build_rig
 
 GRAVITY = 9.81
@@ -150,3 +150,22 @@ def compare(mesh: FootMesh, mesh_path, foot: FootParams = FootParams(),
         }
     report["all_pass"] = all(all(s["pass"].values()) for s in report["scenarios"].values())
     return report
+
+
+def mjx_vs_c_rig(mesh: FootMesh, steps: int = 100, foot: FootParams = FootParams(),
+                 flex: FlexMjxParams = FlexMjxParams()) -> dict:
+    """The `flex` rig stepped in MJX and in MuJoCo C from the same state (a 1 cm drop, flat)."""
+    from mjxfoot.validate.mjx_parity import rollout_c, rollout_mjx
+
+    model = build_rig("flex", mesh, 60.0, foot, flex)
+    q0 = np.zeros(model.nq)
+    q0[0] = _start_height(mesh, 0.0, foot.vertex_radius, 0.01)
+    ctrls = np.zeros((steps, model.nu))
+    ref, got = rollout_c(model, q0, ctrls), rollout_mjx(model, q0, ctrls)
+    return {
+        "steps": steps,
+        "rig_height_max_dev_mm": float(1e3 * np.abs(got[:, 0] - ref[:, 0]).max()),
+        "vertex_max_dev_mm": float(1e3 * np.abs(got[:, 2:] - ref[:, 2:]).max()),
+        "rig_height_final_mm": {"c": float(1e3 * ref[-1, 0]), "mjx": float(1e3 * got[-1, 0])},
+        "finite": bool(np.all(np.isfinite(got))),
+    }

@@ -1,0 +1,96 @@
+"""`mjxfoot bench`: physics steps per second, MJX (batched) and MuJoCo C (one thread).
+
+Compile time is measured apart from run time; each MJX measurement times a jitted `lax.scan` of
+`steps` physics steps over `worlds` worlds, after one warm-up call.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjxfoot.mjx_import import mjx
+from mjxfoot.model.build import BuiltModel, build, to_mjx
+
+
+def constraint_sizes(built: BuiltModel) -> dict:
+    """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows."""
+    mx = to_mjx(built)
+    d = jax.jit(mjx.forward)(mx, mjx.make_data(mx))
+    return {"nv": int(built.model.nv), "contacts": int(d._impl.contact.dist.shape[0]),
+            "constraint_rows": int(d._impl.efc_J.shape[0]), "equality_rows": int(built.model.neq)}
+
+
+def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed: int = 0) -> dict:
+    mx = to_mjx(built)
+    key = jax.random.split(jax.random.PRNGKey(seed), worlds)
+    q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
+    nu = built.model.nu
+
+    def init(k):
+        return mjx.make_data(mx).replace(qpos=q0, ctrl=jax.random.uniform(k, (nu,)))
+
+    @jax.jit
+    def run(d):
+        def body(d, _):
+            return jax.vmap(lambda x: mjx.step(mx, x))(d), None
+        return jax.lax.scan(body, d, None, length=steps)[0]
+
+    d = jax.jit(jax.vmap(init))(key)
+    t0 = time.perf_counter()
+    d1 = jax.block_until_ready(run(d))
+    compile_and_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    d2 = jax.block_until_ready(run(d1))
+    elapsed = time.perf_counter() - t0
+    finite = bool(jnp.all(jnp.isfinite(d2.qpos)))
+    return {"worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / elapsed,
+            "run_s": elapsed, "compile_s": max(compile_and_first - elapsed, 0.0), "finite": finite}
+
+
+def c_steps_per_second(built: BuiltModel, seconds: float = 2.0, seed: int = 0) -> dict:
+    """MuJoCo C, one thread, random activations held for 10 steps at a time."""
+    m = built.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(seed)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        d.ctrl[:] = rng.uniform(0, 1, m.nu)
+        for _ in range(10):
+            mujoco.mj_step(m, d)
+        n += 10
+    return {"steps_per_s": n / (time.perf_counter() - t0), "ncon_final": int(d.ncon),
+            "nefc_final": int(d.nefc)}
+
+
+def gpu_memory_bytes() -> int | None:
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
+
+
+def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("rigid", "flex")):
+    """The whole benchmark as one JSON-ready dict."""
+    out = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
+           "jax": jax.__version__, "mujoco": mujoco.__version__, "mjx": {}, "c": {}}
+    for variant in ("rigid", "flex", "flex-native"):
+        out["c"][variant] = c_steps_per_second(build(variant), c_seconds)
+    for variant in variants:
+        built = build(variant)
+        rows = [constraint_sizes(built)]
+        for n in worlds:
+            try:
+                rows.append(mjx_steps_per_second(built, n, steps))
+                rows[-1]["peak_memory_bytes"] = gpu_memory_bytes()
+            except Exception as err:  # out of device memory ends the sweep for this variant
+                rows.append({"worlds": n, "error": f"{type(err).__name__}: {str(err)[:200]}"})
+                break
+        out["mjx"][variant] = rows
+    if "flex" in out["mjx"]:
+        best = max((r.get("steps_per_s", 0) for r in out["mjx"]["flex"][1:]), default=0)
+        out["flex_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]
+    return out

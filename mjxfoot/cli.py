@@ -1,0 +1,125 @@
+"""Command line: `mjxfoot validate-flex | validate-mjx | bench | foot-mesh | build`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mjxfoot.errors import MjxfootError
+
+
+def _write(result: dict, out: str | None) -> None:
+    text = json.dumps(result, indent=2)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text + "\n")
+    print(text)
+
+
+def cmd_foot_mesh(args) -> dict:
+    from mjxfoot.model import foot_mesh as fm
+
+    paths = {}
+    for side in ("r", "l"):
+        mesh = fm.generate_foot_mesh(side)
+        paths[side] = str(fm.save_obj(mesh, Path(args.out_dir) / f"foot_{side}.obj"))
+    return {"written": paths, "vertices": fm.N_VERTICES, "triangles": fm.N_TRIANGLES}
+
+
+def cmd_build(args) -> dict:
+    from mjxfoot.model.build import build
+
+    built = build(args.variant, model_dir=args.model_dir)
+    m = built.model
+    if args.xml:
+        import mujoco
+
+        mujoco.mj_saveLastXML(args.xml, m)
+    return {"variant": args.variant, "nq": m.nq, "nv": m.nv, "nu": m.nu, "ntendon": m.ntendon,
+            "neq": m.neq, "flex_dofs": len(built.flex_qvel), "skeletal_dofs": len(built.skeletal_qvel)}
+
+
+def cmd_validate_flex(args) -> dict:
+    from mjxfoot.model.build import FOOT_MESH_FILE, MESH_DIR, foot_meshes
+    from mjxfoot.validate.flex_fidelity import compare
+
+    mesh = foot_meshes()["r"]
+    report = compare(mesh, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve())
+    if args.mjx_steps:
+        from mjxfoot.jax_setup import setup_jax
+        from mjxfoot.validate.flex_fidelity import mjx_vs_c_rig
+
+        setup_jax()
+        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps)
+    return report
+
+
+def cmd_validate_mjx(args) -> dict:
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.model.build import build
+    from mjxfoot.validate.mjx_parity import rollout_report, tendon_report
+
+    setup_jax()
+    built = build("rigid", model_dir=args.model_dir)
+    return {"tendons": tendon_report(built.model, args.poses),
+            "rollout": rollout_report(built.model, args.steps)}
+
+
+def cmd_bench(args) -> dict:
+    from mjxfoot.bench import run_bench
+    from mjxfoot.jax_setup import setup_jax
+
+    setup_jax()
+    worlds = tuple(int(w) for w in args.worlds.split(","))
+    return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")))
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("foot-mesh", help="generate the right and left foot meshes (OBJ)")
+    s.add_argument("--out-dir", default="models")
+    s.set_defaults(fn=cmd_foot_mesh)
+    s = sub.add_parser("build", help="compile a model variant and print its sizes")
+    s.add_argument("variant", choices=("rigid", "flex", "flex-native"))
+    s.add_argument("--model-dir", default=None)
+    s.add_argument("--xml", default=None, help="also save the compiled MJCF here")
+    s.set_defaults(fn=cmd_build)
+    s = sub.add_parser("validate-flex", help="flex (MJX-ready) foot against native flex")
+    s.add_argument("--mjx-steps", type=int, default=100,
+                   help="also step the flex rig in MJX and in C this many steps (0: skip)")
+    s.set_defaults(fn=cmd_validate_flex)
+    s = sub.add_parser("validate-mjx", help="MJX against MuJoCo C: tendon lengths and a rollout")
+    s.add_argument("--model-dir", default=None)
+    s.add_argument("--poses", type=int, default=64)
+    s.add_argument("--steps", type=int, default=50)
+    s.set_defaults(fn=cmd_validate_mjx)
+    s = sub.add_parser("bench", help="physics steps per second, MJX and MuJoCo C")
+    s.add_argument("--worlds", default="64,256")
+    s.add_argument("--steps", type=int, default=50)
+    s.add_argument("--c-seconds", type=float, default=2.0)
+    s.add_argument("--variants", default="rigid,flex")
+    s.set_defaults(fn=cmd_bench)
+    for s in sub.choices.values():
+        s.add_argument("--out", default=None, help="also write the JSON result to this file")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        result = args.fn(args)
+    except MjxfootError as err:
+        print(f"mjxfoot: error: {err}", file=sys.stderr)
+        return 2
+    _write(result, getattr(args, "out", None))
+    if result.get("all_pass") is False:
+        print("mjxfoot: validate-flex: some targets missed (see 'pass')", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

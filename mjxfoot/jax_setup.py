@@ -1,0 +1,26 @@
+"""JAX settings every entry point shares: the persistent compilation cache and matmul precision."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+
+CACHE_ENV = "MJXFOOT_JAX_CACHE"
+DEFAULT_CACHE = Path.home() / ".cache" / "mjxfoot" / "jax"
+
+
+def setup_jax(cache_dir: str | os.PathLike | None = None) -> Path:
+    """Turn on the persistent compilation cache (so a second run skips XLA compiles); returns it.
+
+    Matmul precision is set explicitly to float32 ('highest'), not left to the platform default
+    (tf32 on recent GPUs), so CPU and GPU runs compute the same function.
+    """
+    path = Path(cache_dir or os.environ.get(CACHE_ENV) or DEFAULT_CACHE).expanduser()
+    path.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    jax.config.update("jax_default_matmul_precision", "highest")
+    return path

@@ -1,0 +1,80 @@
+import mujoco
+import numpy as np
+import pytest
+
+from mjxfoot import constants as c
+from mjxfoot.errors import ModelFormatError, ModelNotFoundError, UnsupportedFeatureError
+from mjxfoot.model import musculoskeletal as ms
+from mjxfoot.model.build import to_mjx
+
+
+def test_missing_model_dir_names_the_fix(tmp_path, monkeypatch):
+    with pytest.raises(ModelNotFoundError, match="MJXFOOT_MSHUMAN_DIR"):
+        ms.find_model_dir(tmp_path / "absent")
+    monkeypatch.setenv(c.MODEL_DIR_ENV, str(tmp_path))
+    with pytest.raises(ModelNotFoundError, match=str(tmp_path)):
+        ms.find_model_dir()
+
+
+def test_malformed_mjcf(tmp_path):
+    (tmp_path / c.MODEL_FILE).write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(ModelFormatError, match="malformed MJCF"):
+        ms.load_spec(tmp_path)
+
+
+def test_lower_body_sizes(built):
+    m = built["rigid"].model
+    assert (m.njnt, m.nu, m.ntendon, m.nv) == (36, 100, 100, 36)
+    assert m.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and m.opt.iterations == 8
+
+
+@pytest.mark.parametrize("variant", ["flex", "flex-native"])
+def test_variants_share_skeleton_and_muscles(built, variant):
+    rigid, other = built["rigid"], built[variant]
+    assert other.skeletal_joint_names == rigid.skeletal_joint_names
+    names = lambda m: [m.actuator(i).name for i in range(m.nu)]  # noqa: E731
+    assert names(other.model) == names(rigid.model)
+    assert len(other.flex_qvel) + len(other.skeletal_qvel) == other.model.nv
+    np.testing.assert_allclose(other.model.key_qpos[0, other.skeletal_qpos],
+                               rigid.model.key_qpos[0])
+
+
+def test_flex_native_is_the_flexcomp_and_flex_matches_it(built):
+    native, flex = built["flex-native"].model, built["flex"].model
+    assert native.nflex == 2 and flex.nflex == 0
+    assert native.flex_vertnum.tolist() == [223, 223]
+    assert len(built["flex-native"].flex_qvel) == 2 * (223 - 18)
+    # the vertices flex keeps free have the same rest position and radial axis as the flexcomp
+    for i in (30, 100):
+        b_native = native.body(f"r_{c.FLEX_NAME}_{i}")
+        j_native = native.body_jntadr[b_native.id]
+        name = c.side_name(c.VERTEX_JOINT, "r", i)
+        if mujoco.mj_name2id(flex, mujoco.mjtObj.mjOBJ_JOINT, name) < 0:
+            continue
+        j_flex = flex.joint(name).id
+        np.testing.assert_allclose(flex.jnt_axis[j_flex], native.jnt_axis[j_native], atol=1e-6)
+        np.testing.assert_allclose(flex.body_pos[flex.jnt_bodyid[j_flex]],
+                                   native.body_pos[b_native.id], atol=1e-6)
+
+
+def test_sole_replaces_rigid_contact(built):
+    m = built["flex"].model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_kinematics(m, d)
+    spheres = [g for g in range(m.ngeom) if m.geom(g).name.startswith(c.VERTEX_GEOM)]
+    low = min(d.geom_xpos[g][2] - m.geom_size[g][0] for g in spheres)
+    rigid = built["rigid"].model
+    dr = mujoco.MjData(rigid)
+    mujoco.mj_resetDataKeyframe(rigid, dr, 0)
+    mujoco.mj_kinematics(rigid, dr)
+    assert abs(low - min(dr.geom_xpos[rigid.geom(n).id][2] - rigid.geom_size[rigid.geom(n).id][0]
+                         for n in c.RIGID_FOOT_GEOMS["r"])) < 0.006
+    for n in c.RIGID_FOOT_GEOMS["r"]:
+        assert m.geom_contype[m.geom(n).id] == 0 and m.geom_conaffinity[m.geom(n).id] == 0
+
+
+def test_flex_native_fails_loudly_in_mjx(built):
+    with pytest.raises(UnsupportedFeatureError, match="flex"):
+        to_mjx(built["flex-native"])
+    to_mjx(built["flex"])  # the MJX-ready foot goes through

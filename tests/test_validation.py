@@ -1,0 +1,42 @@
+"""MJX vs MuJoCo C and flex vs native flex (slow-ish: compiled once per module)."""
+
+import pytest
+
+from mjxfoot.model.build import FOOT_MESH_FILE, MESH_DIR
+from mjxfoot.validate import flex_fidelity as ff
+from mjxfoot.validate import mjx_parity as mp
+
+
+@pytest.fixture(scope="module")
+def fidelity(right_foot):
+    return ff.compare(right_foot, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve())
+
+
+def test_flex_meets_fidelity_targets(fidelity):
+    assert set(fidelity["scenarios"]) == {s.name for s in ff.SCENARIOS}
+    for name, sc in fidelity["scenarios"].items():
+        assert all(sc["pass"].values()), (name, sc["difference"])
+        assert abs(sc["flex_native"]["force"] / (60 * 9.81) - 1) < 0.1, name
+    assert fidelity["all_pass"]
+
+
+def test_stance_cases_load_the_right_region(fidelity):
+    split = {k: fidelity["scenarios"][f"stance_{k}"]["flex_native"]["split"]
+             for k in ("heel", "forefoot")}
+    assert split["heel"][0] > 80  # heel region carries the heel stance
+    assert split["forefoot"][2] > 80
+
+
+def test_flex_rig_mjx_tracks_c(right_foot):
+    r = ff.mjx_vs_c_rig(right_foot, steps=100)
+    assert r["finite"] and r["rig_height_max_dev_mm"] < 0.5 and r["vertex_max_dev_mm"] < 0.5
+
+
+def test_tendon_lengths_mjx_equal_c(built):
+    r = mp.tendon_report(built["rigid"].model, n_poses=16)
+    assert r["max_abs_m"] < 1e-4, r
+
+
+def test_rigid_rollout_mjx_near_c(built):
+    r = mp.rollout_report(built["rigid"].model, steps=20)
+    assert r["finite"] and r["max_qpos_dev"] < 0.05, r
