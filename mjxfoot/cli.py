@@ -38,7 +38,8 @@ def cmd_build(args) -> dict:
 
         mujoco.mj_saveLastXML(args.xml, m)
     return {"variant": args.variant, "nq": m.nq, "nv": m.nv, "nu": m.nu, "ntendon": m.ntendon,
-            "neq": m.neq, "flex_dofs": len(built.flex_qvel), "skeletal_dofs": len(built.skeletal_qvel)}
+            "neq": m.neq, "flex_dofs": len(built.flex_qvel),
+            "skeletal_dofs": len(built.skeletal_qvel)}
 
 
 def cmd_validate_flex(args) -> dict:

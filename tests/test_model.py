@@ -78,3 +78,13 @@ def test_flex_native_fails_loudly_in_mjx(built):
     with pytest.raises(UnsupportedFeatureError, match="flex"):
         to_mjx(built["flex-native"])
     to_mjx(built["flex"])  # the MJX-ready foot goes through
+
+
+def test_cli_build_and_bad_model_dir(model_dir, tmp_path, capsys):
+    from mjxfoot.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["build", "rigid", "--model-dir", str(model_dir), "--out", str(out)]) == 0
+    assert '"nu": 100' in out.read_text()
+    assert main(["build", "rigid", "--model-dir", str(tmp_path / "absent")]) == 2
+    assert "not found" in capsys.readouterr().err

@@ -44,7 +44,7 @@ class BuiltModel:
 
     variant: str
     model: mujoco.MjModel
-    skeletal_qpos: np.ndarray  # [36] qpos indices of the skeletal joints, in the rigid model's order
+    skeletal_qpos: np.ndarray  # [36] qpos indices of the skeletal joints, in rigid's order
     skeletal_qvel: np.ndarray  # [36] qvel indices of the same joints
     flex_qpos: np.ndarray  # qpos indices of the passive flex vertex DoFs (empty for rigid)
     flex_qvel: np.ndarray
@@ -58,7 +58,7 @@ class BuiltModel:
 
 
 def foot_meshes(mesh_dir: str | os.PathLike | None = None) -> dict[str, fm.FootMesh]:
-    """The right and left foot meshes: from `mesh_dir` (default models/) if there, else generated."""
+    """Right and left foot meshes: from `mesh_dir` (default models/) if there, else generated."""
     root = Path(mesh_dir) if mesh_dir else MESH_DIR
     meshes = {}
     for side in c.SIDES:
@@ -161,7 +161,8 @@ def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
     if np.any(model.geom_condim > 3):
         problems.append("contacts with condim > 3 (torsional/rolling friction)")
     if problems:
-        raise UnsupportedFeatureError(f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
+        raise UnsupportedFeatureError(
+            f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
 
 
 def to_mjx(built: BuiltModel):

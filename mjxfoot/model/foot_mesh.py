@@ -1,8 +1,8 @@
 """The deformable foot's surface mesh: 223 vertices, 426 triangles, an open rim at the ankle.
 
 Generated in code, deterministic. The shape is a smooth union of ellipsoids for the heel pad, the
-midfoot, the metatarsal heads, the toes and the instep, minus the medial longitudinal arch, scaled to
-the paper's bounding box (29.8 x 11.6 x 12 cm). Foot frame: x forward, z up, y to the left; the
+midfoot, the metatarsal heads, the toes and the instep, minus the medial longitudinal arch, scaled
+to the paper's bounding box (29.8 x 11.6 x 12 cm). Foot frame: x forward, z up, y to the left; the
 right foot's medial side is +y; the origin is the radial centre inside the midfoot, from which each
 vertex's radial DoF points (`sole_point` gives the heel-bottom corner). The left foot is the mirror
 image (y -> -y).
@@ -146,7 +146,7 @@ def _triangulate(points: np.ndarray) -> np.ndarray:
 
 
 def generate_foot_mesh(side: str = "r") -> FootMesh:
-    """The paper's foot: 223 vertices, 426 triangles, rim of 18, bounding box BBOX. Deterministic."""
+    """The paper's foot: 223 vertices, 426 triangles, rim of 18, box BBOX; deterministic."""
     rim = _rim_points()
     dense = _surface_along(_fibonacci_directions(12000))
     cos_open = _squash(dense - _CENTRE) @ _squash(_ANKLE_AXIS)
@@ -220,7 +220,7 @@ def save_obj(mesh: FootMesh, path: str | Path) -> Path:
 
 
 def load_obj(path: str | Path, side: str = "r") -> FootMesh:
-    """Read and validate a foot mesh OBJ (e.g. one the user supplies instead of the generated one)."""
+    """Read and validate a foot mesh OBJ (e.g. a user's own, instead of the generated one)."""
     path = Path(path)
     if not path.is_file():
         raise ModelFormatError(f"foot mesh not found: {path}; run `mjxfoot foot-mesh` to make it")

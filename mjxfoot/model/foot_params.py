@@ -33,15 +33,15 @@ class FootParams:
         (0.205, 0.030, 0.0),  # first metatarsal head
         (0.185, -0.035, 0.0),  # fifth metatarsal head
     )
-    """Points from the heel-bottom corner (right foot, m) whose nearest vertex takes frequent impacts and is tied to
-    the bone by a compliant equality on its radial DoF."""
+    """Points from the heel-bottom corner (right foot, m) whose nearest vertex takes frequent
+    impacts and is tied to the bone by a compliant equality on its radial DoF."""
     tie_solref: tuple[float, float] = (-5.0e3, -3.0e2)
     """Softer than the edges: the tie limits, not forbids, relative motion (soft tissue)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class FlexMjxParams:
-    """How `flex` builds the foot from MJX-supported parts (chosen by docs/flex_approximation.md)."""
+    """How `flex` builds the foot from MJX-supported parts (see docs/flex_approximation.md)."""
 
     edges: str = "equality"
     """'equality': one tendon equality per mesh edge (as the native flex); 'spring': a

@@ -20,7 +20,8 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 SHARED_MODEL_DIR = REPO_ROOT.parent / "shared" / "models" / "ms-human-700"
 
 _HOW_TO_GET = (
-    f"pass --model-dir, set {c.MODEL_DIR_ENV}=/path/to/ms-human-700, `pip install mujoco-menagerie` (downloads "
+    f"pass --model-dir, set {c.MODEL_DIR_ENV}=/path/to/ms-human-700, "
+    "`pip install mujoco-menagerie` (downloads "
     "'ms_human_700' once), or `git clone https://github.com/LNSGroup/MS-Human-700`"
 )
 
@@ -43,7 +44,8 @@ def find_model_dir(model_dir: str | os.PathLike | None = None) -> Path:
     the repository root, the `mujoco-menagerie` package. An explicit path that lacks the model is an
     error rather than a fall-through, so a typo never silently loads another copy.
     """
-    for origin, value in (("argument", model_dir), (c.MODEL_DIR_ENV, os.environ.get(c.MODEL_DIR_ENV))):
+    env = os.environ.get(c.MODEL_DIR_ENV)
+    for origin, value in (("argument", model_dir), (c.MODEL_DIR_ENV, env)):
         if value:
             path = Path(value).expanduser()
             if not (path / c.MODEL_FILE).is_file():
