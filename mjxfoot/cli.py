@@ -1,8 +1,9 @@
-"""Command line: `mjxfoot validate-flex | validate-mjx | bench | foot-mesh | build`."""
+"""Command line: `mjxfoot retarget | validate-flex | validate-mjx | bench | foot-mesh | build`."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -77,6 +78,32 @@ def cmd_bench(args) -> dict:
     return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")))
 
 
+def cmd_retarget(args) -> dict:
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.retarget import pipeline as pl
+    from mjxfoot.retarget.clip import save_clip
+
+    setup_jax()
+    proc = pl.Processing(cutoff_hz=args.cutoff, one_cycle=args.one_cycle, loop=args.loop)
+    if args.format == "qpos":
+        clip, report = pl.retarget_qpos(args.input, proc, args.model_dir, args.source_model,
+                                        args.fps)
+    else:
+        from mjxfoot.retarget import markers, sources
+
+        if args.format == "trc":
+            traj, corr = sources.read_trc(args.input, args.up), markers.opensim_markers
+        else:
+            traj, corr = sources.read_smpl_joints(args.input, args.up, args.fps), \
+                markers.smpl_keypoints
+        clip, report = pl.retarget_points_file(traj, corr, proc, args.model_dir)
+    if args.note:
+        clip = dataclasses.replace(clip, source=f"{clip.source}; {args.note}")
+    save_clip(clip, args.clip)
+    report.pop("residual_per_frame_mm", None)
+    return {"clip": str(args.clip), "source": clip.source, **report}
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -97,6 +124,19 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--poses", type=int, default=64)
     s.add_argument("--steps", type=int, default=50)
     s.set_defaults(fn=cmd_validate_mjx)
+    s = sub.add_parser("retarget", help="markers, SMPL joints or a qpos clip -> a clip (.npz)")
+    s.add_argument("input")
+    s.add_argument("--format", choices=("trc", "smpl", "qpos"), required=True)
+    s.add_argument("--clip", required=True, help="the clip to write (.npz)")
+    s.add_argument("--model-dir", default=None)
+    s.add_argument("--up", choices=("y", "z"), default="y", help="up axis of trc/smpl input")
+    s.add_argument("--fps", type=float, default=None, help="input frame rate if not in the file")
+    s.add_argument("--source-model", default=None, help="MJCF whose joint order a qpos clip has")
+    s.add_argument("--cutoff", type=float, default=6.0, help="low-pass cut-off, Hz (0: off)")
+    s.add_argument("--one-cycle", action="store_true", help="cut one looping gait cycle")
+    s.add_argument("--loop", action="store_true", help="the input is one looping cycle")
+    s.add_argument("--note", default="", help="appended to the clip's source text")
+    s.set_defaults(fn=cmd_retarget)
     s = sub.add_parser("bench", help="physics steps per second, MJX and MuJoCo C")
     s.add_argument("--worlds", default="64,256")
     s.add_argument("--steps", type=int, default=50)
@@ -112,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         result = args.fn(args)
-    except MjxfootError as err:
+    except (MjxfootError, ValueError) as err:
         print(f"mjxfoot: error: {err}", file=sys.stderr)
         return 2
     _write(result, getattr(args, "out", None))

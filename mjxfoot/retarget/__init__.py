@@ -1,0 +1,1 @@
+"""Reference motion: marker, keypoint and joint-angle data retargeted to MS-Human-700 clips."""

@@ -1,0 +1,142 @@
+"""`mjxfoot retarget`: inputs -> the model's joint trajectories -> a validated clip and a report."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from mjxfoot import constants as c
+from mjxfoot.retarget import signal as sig
+from mjxfoot.retarget.clip import CLIP_FPS, Clip
+
+FORWARD_JOINT = "pelvis_tx"  # the root's forward translation (world x)
+
+
+@dataclasses.dataclass(frozen=True)
+class Processing:
+    """Post-processing of joint trajectories common to every input format."""
+
+    cutoff_hz: float = 6.0
+    """Zero-phase low-pass cut-off; 0 turns filtering off."""
+    one_cycle: bool = False
+    """Cut one clean gait cycle (right heel strike to the next) and make it loop."""
+    loop: bool = False
+    """The input already is one looping cycle (its last frame precedes its first by one step)."""
+    ground: bool = True
+    """Shift the root height so the rigid feet's lowest point over the clip (2nd percentile of
+    the per-frame minimum) is at the floor: the clip's feet neither float nor sink."""
+
+
+def heel_heights(model: mujoco.MjModel, qpos: np.ndarray, side: str = "r") -> np.ndarray:
+    """[T] world height of the bottom of the heel (the rigid heel capsule) along a trajectory."""
+    data = mujoco.MjData(model)
+    heel = model.geom(c.RIGID_FOOT_GEOMS[side][0]).id
+    out = np.empty(len(qpos))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out[t] = _capsule_bottom(model, data, heel)
+    return out
+
+
+def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Processing,
+                source: str, names: list[str]) -> tuple[Clip, dict]:
+    """Resample to 100 Hz, filter, optionally cut a looping cycle, differentiate."""
+    q = sig.resample(qpos, fps, CLIP_FPS)
+    shift = -ground_offset(model, q) if proc.ground else 0.0
+    q[:, names.index("pelvis_ty")] += shift
+    loop = proc.loop
+    if proc.cutoff_hz:
+        q = _filter(q, proc.cutoff_hz, loop, names.index(FORWARD_JOINT))
+    strikes = sig.heel_strikes(heel_heights(model, q), loop=loop)
+    if proc.one_cycle:
+        if len(strikes) < 2:
+            raise ValueError(f"{source}: found {len(strikes)} right heel strike(s); a cycle "
+                             "needs two (use a longer input or drop --one-cycle)")
+        q = sig.cut_cycle(q, strikes[0], strikes[1], [names.index(FORWARD_JOINT)])
+        loop = True
+    if loop:  # central differences across the seam, with one cycle's forward travel added
+        adv = _cycle_advance(q, names.index(FORWARD_JOINT))
+        padded = np.concatenate([q[-1:] - adv, q, q[:1] + adv])
+        qvel = sig.velocities(padded, CLIP_FPS)[1:-1]
+    else:
+        qvel = sig.velocities(q, CLIP_FPS)
+    clip = Clip(q, qvel, tuple(names), CLIP_FPS, source)
+    return clip, {**_report(model, clip, strikes, loop), "ground_shift_m": shift}
+
+
+def _filter(q, cutoff, loop, forward):
+    if not loop:
+        return sig.lowpass(q, CLIP_FPS, cutoff)
+    # a loop's forward travel is not periodic: filter it with its trend removed
+    trend = np.arange(len(q))[:, None] / len(q) * _cycle_advance(q, forward)
+    return sig.lowpass(q - trend, CLIP_FPS, cutoff, loop=True) + trend
+
+
+def _cycle_advance(q, forward):
+    """[n] what one cycle adds to each column: zero but for the forward travel."""
+    adv = np.zeros(q.shape[1])
+    adv[forward] = q[-1, forward] - q[0, forward] + (q[-1, forward] - q[-2, forward])
+    return adv
+
+
+def _report(model, clip: Clip, strikes, loop) -> dict:
+    fwd = clip.column(FORWARD_JOINT)
+    span = clip.duration + (1.0 / clip.fps if loop else 0.0)
+    travel = fwd[-1] - fwd[0] + (fwd[-1] - fwd[-2] if loop else 0.0)
+    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
+    limited = model.jnt_limited.astype(bool)
+    out_of_range = ((clip.qpos < lo - 1e-6) | (clip.qpos > hi + 1e-6))[:, limited]
+    return {"frames": len(clip.qpos), "duration_s": clip.duration, "fps": clip.fps,
+            "mean_forward_speed_mps": float(travel / span), "right_heel_strikes": strikes.tolist(),
+            "cycles_found": len(strikes) if loop else max(len(strikes) - 1, 0), "loops": loop,
+            "frames_with_joint_out_of_range": int(out_of_range.any(axis=1).sum())}
+
+
+def retarget_qpos(path, proc: Processing = Processing(), model_dir=None, source_model=None,
+                  fps: float | None = None) -> tuple[Clip, dict]:
+    """A related model's qpos clip mapped onto the Locomotion model's joints by name."""
+    from mjxfoot.model.build import build
+    from mjxfoot.retarget.sources import map_joints, read_qpos_clip
+
+    model = build("rigid", model_dir=model_dir).model
+    names = [model.joint(j).name for j in range(model.njnt)]
+    src = read_qpos_clip(path, source_model, fps)
+    return postprocess(model, map_joints(src, names), src.fps, proc, src.source, names)
+
+
+def ground_offset(model: mujoco.MjModel, qpos: np.ndarray, percentile: float = 2.0) -> float:
+    """Height of the rigid feet's lowest capsule point, low percentile over frames (m)."""
+    data = mujoco.MjData(model)
+    geoms = [model.geom(n).id for side in c.SIDES for n in c.RIGID_FOOT_GEOMS[side]]
+    lows = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        lows.append(min(_capsule_bottom(model, data, g) for g in geoms))
+    return float(np.percentile(lows, percentile))
+
+
+def _capsule_bottom(model, data, g) -> float:
+    axis_z = data.geom_xmat[g].reshape(3, 3)[2, 2]
+    return data.geom_xpos[g][2] - abs(axis_z) * model.geom_size[g, 1] - model.geom_size[g, 0]
+
+
+def retarget_points_file(traj, corr_of, proc: Processing = Processing(), model_dir=None,
+                         progress: bool = True) -> tuple[Clip, dict]:
+    """Points (markers or keypoints) -> IK on the scaled model -> clip of the unscaled model.
+
+    The joint angles carry over to the unscaled model; `Processing.ground` puts its feet back on
+    the floor (the subject's legs are longer or shorter than the model's)."""
+    from mjxfoot.model.build import build
+    from mjxfoot.retarget.markers import retarget_points
+
+    model = build("rigid", model_dir=model_dir).model
+    names = [model.joint(j).name for j in range(model.njnt)]
+    qpos, ik_report = retarget_points(traj, corr_of, model_dir, progress=progress)
+    clip, report = postprocess(model, qpos, traj.fps, proc, traj.source, names)
+    if len(clip.qpos) == len(traj.positions) and not proc.one_cycle:
+        clip = dataclasses.replace(clip, site_pos=traj.positions, site_names=tuple(traj.names))
+    return clip, {**report, **ik_report}

@@ -1,0 +1,60 @@
+"""Time-series tools for clips: velocities, zero-phase filtering, resampling, gait cycles."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+from scipy.interpolate import CubicSpline
+
+
+def velocities(q: np.ndarray, fps: float, loop: bool = False) -> np.ndarray:
+    """[T, n] central finite differences (one-sided at the ends, or wrapped for a loop)."""
+    if loop:
+        return (np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0)) * (fps / 2.0)
+    return np.gradient(q, 1.0 / fps, axis=0)
+
+
+def lowpass(x: np.ndarray, fps: float, cutoff: float = 6.0, order: int = 4,
+            loop: bool = False) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along axis 0 (filtfilt; a loop is filtered periodically)."""
+    if cutoff <= 0 or cutoff >= fps / 2:
+        return x.copy()
+    b, a = signal.butter(order, cutoff / (fps / 2.0))
+    if loop:
+        tiled = np.concatenate([x, x, x], axis=0)
+        return signal.filtfilt(b, a, tiled, axis=0)[len(x): 2 * len(x)]
+    pad = min(3 * max(len(a), len(b)), len(x) - 1)
+    return signal.filtfilt(b, a, x, axis=0, padlen=pad)
+
+
+def resample(x: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
+    """[T', ...] cubic-spline resampling from fps_in to fps_out over the same time span."""
+    if abs(fps_in - fps_out) < 1e-12:
+        return x.copy()
+    t_in = np.arange(len(x)) / fps_in
+    t_out = np.arange(0.0, t_in[-1] + 1e-9, 1.0 / fps_out)
+    return CubicSpline(t_in, x, axis=0)(t_out)
+
+
+def heel_strikes(heel_height: np.ndarray, fraction: float = 0.15, loop: bool = False
+                 ) -> np.ndarray:
+    """Frames where the heel comes down: first frame of each ground phase. heel_height [T].
+
+    A ground phase is a run of frames below min + fraction * (max - min); only phases entered
+    from above count (the first frame of a clip that starts on the ground is not a strike, unless
+    the clip loops and its last frame is in the air).
+    """
+    lo, hi = heel_height.min(), heel_height.max()
+    low = heel_height < lo + fraction * (hi - lo)
+    before = np.roll(low, 1) if loop else np.concatenate([[True], low[:-1]])
+    return np.flatnonzero(low & ~before)
+
+
+def cut_cycle(q: np.ndarray, start: int, stop: int, drift_columns: list[int]) -> np.ndarray:
+    """Frames [start, stop) made to loop: each column's end-to-start jump is spread linearly over
+    the cycle, except `drift_columns` (forward travel), which keep their per-cycle advance."""
+    cycle = q[start:stop].copy()
+    jump = q[stop] - q[start]
+    jump[drift_columns] = 0.0
+    ramp = np.arange(stop - start)[:, None] / (stop - start)
+    return cycle - ramp * jump[None, :]

@@ -1,0 +1,150 @@
+"""Readers for retargeting inputs: OpenSim `.trc` markers, SMPL joints, related-model qpos clips.
+
+Everything is returned in MuJoCo's world frame (x forward, y left, z up), metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjxfoot.errors import MjxfootError
+
+# OpenSim/TRC frames are Y-up with X forward and Z to the right: (x, y, z) -> (x, -z, y).
+Y_UP_TO_Z_UP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+_UNITS = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}
+
+
+class InputFormatError(MjxfootError, ValueError):
+    """A retargeting input file is malformed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PointTrajectories:
+    """Named 3D points over time: positions [T, N, 3] (m, z up), fps, names [N]."""
+
+    positions: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+    source: str
+
+
+def read_trc(path: str | os.PathLike, up: str = "y") -> PointTrajectories:
+    """Read an OpenSim `.trc` marker file (units from its header; gaps as NaN)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputFormatError(f"marker file not found: {path}")
+    lines = path.read_text(errors="replace").splitlines()
+    try:
+        header = dict(zip(lines[1].split(), lines[2].split(), strict=False))
+        fps = float(header["DataRate"])
+        units = header["Units"].strip().lower()
+        n_markers = int(header["NumMarkers"])
+        names = [n for n in lines[3].split("\t")[2:] if n.strip()]
+    except (IndexError, KeyError, ValueError) as err:
+        raise InputFormatError(f"{path}: not an OpenSim .trc header (lines 2-4: DataRate, Units, "
+                               f"NumMarkers, marker names): {err}") from err
+    if units not in _UNITS:
+        raise InputFormatError(f"{path}: unknown Units {units!r}; use one of {list(_UNITS)}")
+    if len(names) != n_markers:
+        raise InputFormatError(f"{path}: header says {n_markers} markers, names row has "
+                               f"{len(names)}")
+    rows = [r.split("\t") for r in lines[5:] if r.strip()]
+    data = np.full((len(rows), n_markers * 3), np.nan)
+    for i, row in enumerate(rows):
+        values = [float(v) if v.strip() else np.nan for v in row[2: 2 + 3 * n_markers]]
+        data[i, : len(values)] = values
+    pos = data.reshape(len(rows), n_markers, 3) * _UNITS[units]
+    return PointTrajectories(_to_z_up(pos, up), tuple(names), fps, f"trc:{path.name}")
+
+
+def _to_z_up(pos: np.ndarray, up: str) -> np.ndarray:
+    if up == "z":
+        return pos
+    if up == "y":
+        return pos @ Y_UP_TO_Z_UP.T
+    raise InputFormatError(f"up axis {up!r}: use 'y' or 'z'")
+
+
+SMPL_JOINTS = (
+    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
+    "left_ankle", "right_ankle", "spine3", "left_foot", "right_foot", "neck", "left_collar",
+    "right_collar", "head", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+    "left_wrist", "right_wrist", "left_hand", "right_hand",
+)
+
+
+def read_smpl_joints(path: str | os.PathLike, up: str = "y", fps: float | None = None):
+    """SMPL joint positions from an `.npz` with `joints` [T, 24, 3] (m) and optional `fps`."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputFormatError(f"SMPL joints file not found: {path}")
+    with np.load(path) as z:
+        if "joints" not in z.files:
+            raise InputFormatError(f"{path}: needs a 'joints' array [T, 24, 3]; has {z.files}")
+        joints = z["joints"]
+        fps = float(z["fps"]) if fps is None and "fps" in z.files else fps
+    if joints.ndim != 3 or joints.shape[1:] != (24, 3):
+        raise InputFormatError(f"{path}: joints has shape {joints.shape}; expected [T, 24, 3]")
+    if fps is None:
+        raise InputFormatError(f"{path}: no 'fps' in the file; pass --fps")
+    return PointTrajectories(_to_z_up(joints.astype(float), up), SMPL_JOINTS, fps,
+                             f"smpl:{path.name}")
+
+
+@dataclasses.dataclass(frozen=True)
+class JointTrajectories:
+    """Joint angles of some model: qpos [T, n], names [n], fps."""
+
+    qpos: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+    source: str
+
+
+def read_qpos_clip(path: str | os.PathLike, source_model: str | os.PathLike | None = None,
+                   fps: float | None = None) -> JointTrajectories:
+    """A related model's qpos clip: keys `qpos_traj` or `qpos` [T, n], `framerate` or `fps`, and
+    `joint_names` or, failing that, the joint order of `source_model` (an MJCF; default: the full
+    MS-Human-700, as msgym's clips use)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputFormatError(f"qpos clip not found: {path}")
+    with np.load(path, allow_pickle=False) as z:
+        key = "qpos_traj" if "qpos_traj" in z.files else "qpos"
+        if key not in z.files:
+            raise InputFormatError(f"{path}: needs 'qpos_traj' or 'qpos'; has {z.files}")
+        qpos = z[key].astype(float)
+        rate = z["framerate"] if "framerate" in z.files else z["fps"] if "fps" in z.files else fps
+        names = tuple(str(n) for n in z["joint_names"]) if "joint_names" in z.files else None
+    if rate is None:
+        raise InputFormatError(f"{path}: no 'framerate'/'fps' in the file; pass --fps")
+    if names is None:
+        names = _joint_names(source_model)
+    if len(names) != qpos.shape[1]:
+        raise InputFormatError(f"{path}: {qpos.shape[1]} qpos columns but the source model has "
+                               f"{len(names)} joints; pass --source-model")
+    return JointTrajectories(qpos, names, float(rate), f"qpos:{path.name}")
+
+
+def _joint_names(source_model) -> tuple[str, ...]:
+    from mjxfoot.model.musculoskeletal import find_model_dir
+
+    path = Path(source_model) if source_model else find_model_dir() / "MS-Human-700.xml"
+    model = mujoco.MjModel.from_xml_path(str(path))
+    if model.nq != model.njnt:
+        raise InputFormatError(f"{path}: source models must have 1-DoF joints only")
+    return tuple(model.joint(j).name for j in range(model.njnt))
+
+
+def map_joints(src: JointTrajectories, names: list[str]) -> np.ndarray:
+    """[T, len(names)] columns of `src` for the model's joints, by name."""
+    missing = [n for n in names if n not in src.names]
+    if missing:
+        raise InputFormatError(f"{src.source}: joints {missing[:6]} of the target model are not "
+                               "in the source clip")
+    return src.qpos[:, [src.names.index(n) for n in names]]
