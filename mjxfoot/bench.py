@@ -73,15 +73,18 @@ def gpu_memory_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
-def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("rigid", "flex")):
-    """The whole benchmark as one JSON-ready dict."""
+def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("rigid", "flex"),
+              save=lambda result: None):
+    """The whole benchmark as one JSON-ready dict; `save(partial)` after each measurement, so a
+    run cut short by a time limit keeps what it measured."""
     out = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
            "jax": jax.__version__, "mujoco": mujoco.__version__, "mjx": {}, "c": {}}
     for variant in ("rigid", "flex", "flex-native"):
         out["c"][variant] = c_steps_per_second(build(variant), c_seconds)
+    save(out)
     for variant in variants:
         built = build(variant)
-        rows = [constraint_sizes(built)]
+        rows = out["mjx"][variant] = [constraint_sizes(built)]
         for n in worlds:
             try:
                 rows.append(mjx_steps_per_second(built, n, steps))
@@ -89,7 +92,8 @@ def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("
             except Exception as err:  # out of device memory ends the sweep for this variant
                 rows.append({"worlds": n, "error": f"{type(err).__name__}: {str(err)[:200]}"})
                 break
-        out["mjx"][variant] = rows
+            finally:
+                save(out)
     if "flex" in out["mjx"]:
         best = max((r.get("steps_per_s", 0) for r in out["mjx"]["flex"][1:]), default=0)
         out["flex_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]

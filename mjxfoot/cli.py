@@ -12,11 +12,9 @@ from mjxfoot.errors import MjxfootError
 
 
 def _write(result: dict, out: str | None) -> None:
-    text = json.dumps(result, indent=2)
     if out:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(text + "\n")
-    print(text)
+        _write_quiet(result, out)
+    print(json.dumps(result, indent=2))
 
 
 def cmd_foot_mesh(args) -> dict:
@@ -75,7 +73,15 @@ def cmd_bench(args) -> dict:
 
     setup_jax()
     worlds = tuple(int(w) for w in args.worlds.split(","))
-    return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")))
+    save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
+    return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")), save)
+
+
+def _write_quiet(result: dict, out: str) -> None:
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(out + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2) + "\n")
+    tmp.replace(out)
 
 
 def cmd_retarget(args) -> dict:

@@ -93,14 +93,6 @@ def smpl_keypoints(model, names) -> Correspondences:
     return Correspondences(sites, frozenset(), SMPL_MEASURES)
 
 
-def _site_world(model, sites):
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    mujoco.mj_kinematics(model, data)
-    return {n: data.xpos[model.body(b).id] + data.xmat[model.body(b).id].reshape(3, 3) @ p
-            for n, (b, p) in sites.items()}
-
-
 def _site_paths(model, sites, qpos) -> dict:
     """name -> [T, 3] world positions of `sites` along `qpos` (MuJoCo C forward kinematics)."""
     data = mujoco.MjData(model)

@@ -57,6 +57,7 @@ def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Proce
                              "needs two (use a longer input or drop --one-cycle)")
         q = sig.cut_cycle(q, strikes[0], strikes[1], [names.index(FORWARD_JOINT)])
         loop = True
+    q, clipped = _clip_to_limits(model, q)
     if loop:  # central differences across the seam, with one cycle's forward travel added
         adv = _cycle_advance(q, names.index(FORWARD_JOINT))
         padded = np.concatenate([q[-1:] - adv, q, q[:1] + adv])
@@ -64,7 +65,19 @@ def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Proce
     else:
         qvel = sig.velocities(q, CLIP_FPS)
     clip = Clip(q, qvel, tuple(names), CLIP_FPS, source)
-    return clip, {**_report(model, clip, strikes, loop), "ground_shift_m": shift}
+    return clip, {**_report(clip, strikes, loop, proc.loop), "ground_shift_m": shift,
+                  "clipped_to_limits_rad": clipped}
+
+
+def _clip_to_limits(model, q):
+    """Limited joints into their range (filtering rounds off joints that sit on a limit, and
+    some sources exceed them); returns q and the largest change per joint that moved."""
+    lo = np.where(model.jnt_limited, model.jnt_range[:, 0], -np.inf)
+    hi = np.where(model.jnt_limited, model.jnt_range[:, 1], np.inf)
+    inside = np.clip(q, lo, hi)
+    moved = np.abs(inside - q).max(axis=0)
+    return inside, {model.joint(j).name: round(float(moved[j]), 5)
+                    for j in np.flatnonzero(moved > 1e-9)}
 
 
 def _filter(q, cutoff, loop, forward):
@@ -82,17 +95,15 @@ def _cycle_advance(q, forward):
     return adv
 
 
-def _report(model, clip: Clip, strikes, loop) -> dict:
+def _report(clip: Clip, strikes, loop: bool, input_loops: bool) -> dict:
+    """Numbers of the clip; heel strikes and cycles are those found in the input."""
     fwd = clip.column(FORWARD_JOINT)
     span = clip.duration + (1.0 / clip.fps if loop else 0.0)
     travel = fwd[-1] - fwd[0] + (fwd[-1] - fwd[-2] if loop else 0.0)
-    lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    limited = model.jnt_limited.astype(bool)
-    out_of_range = ((clip.qpos < lo - 1e-6) | (clip.qpos > hi + 1e-6))[:, limited]
     return {"frames": len(clip.qpos), "duration_s": clip.duration, "fps": clip.fps,
             "mean_forward_speed_mps": float(travel / span), "right_heel_strikes": strikes.tolist(),
-            "cycles_found": len(strikes) if loop else max(len(strikes) - 1, 0), "loops": loop,
-            "frames_with_joint_out_of_range": int(out_of_range.any(axis=1).sum())}
+            "cycles_found": len(strikes) if input_loops else max(len(strikes) - 1, 0),
+            "loops": loop}
 
 
 def retarget_qpos(path, proc: Processing = Processing(), model_dir=None, source_model=None,

@@ -36,11 +36,13 @@ def resample(x: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
     return CubicSpline(t_in, x, axis=0)(t_out)
 
 
-def heel_strikes(heel_height: np.ndarray, fraction: float = 0.15, loop: bool = False
+def heel_strikes(heel_height: np.ndarray, fraction: float = 0.08, loop: bool = False
                  ) -> np.ndarray:
     """Frames where the heel comes down: first frame of each ground phase. heel_height [T].
 
-    A ground phase is a run of frames below min + fraction * (max - min); only phases entered
+    A ground phase is a run of frames below min + fraction * (max - min) (0.08 finds the
+    force-plate heel strikes of the OpenSim walk, 0.268 s and 1.412 s, at 0.29 s and 1.43 s, from
+    the model's heel capsule after IK); only phases entered
     from above count (the first frame of a clip that starts on the ground is not a strike, unless
     the clip loops and its last frame is in the air).
     """
