@@ -13,3 +13,8 @@ echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
 timeout "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
   --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
 echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
+if [ "${ENV_S:-0}" -gt 0 ]; then
+  timeout "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
+    --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env.json" > "$OUT/bench_env.log" 2>&1
+  echo "env rc=$?"; tail -c 1500 "$OUT/bench_env.log"
+fi

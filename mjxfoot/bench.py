@@ -98,3 +98,36 @@ def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("
         best = max((r.get("steps_per_s", 0) for r in out["mjx"]["flex"][1:]), default=0)
         out["flex_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]
     return out
+
+
+def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int = 0) -> dict:
+    """Control steps per second of the batched imitation env (auto-reset) under random actions."""
+    from mjxfoot.envs import wrappers
+    from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.envs.imitation import ImitationEnv
+
+    env = ImitationEnv(EnvConfig(variant=variant))
+    step = wrappers.batch_step(env)
+
+    @jax.jit
+    def run(states, key):
+        def body(carry, _):
+            s, k = carry
+            k, ka = jax.random.split(k)
+            a = jax.random.uniform(ka, (worlds, env.action_size), minval=-1.0, maxval=1.0)
+            return (step(s, a), k), None
+        return jax.lax.scan(body, (states, key), None, length=steps)[0]
+
+    states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
+    key = jax.random.PRNGKey(seed + 1)
+    t0 = time.perf_counter()
+    carry = jax.block_until_ready(run(states, key))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    carry = jax.block_until_ready(run(*carry))
+    elapsed = time.perf_counter() - t0
+    resets = float(jnp.sum(carry[0].metrics["perf/nonfinite_resets"]))
+    return {"variant": variant, "worlds": worlds, "steps": steps,
+            "control_steps_per_s": worlds * steps / elapsed, "compile_s": max(first - elapsed, 0),
+            "run_s": elapsed, "nonfinite_resets_last_step": resets,
+            "peak_memory_bytes": gpu_memory_bytes()}

@@ -74,6 +74,15 @@ def cmd_bench(args) -> dict:
     setup_jax()
     worlds = tuple(int(w) for w in args.worlds.split(","))
     save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
+    if args.env:
+        from mjxfoot.bench import env_steps_per_second
+
+        rows = []
+        for variant in args.variants.split(","):
+            for n in worlds:
+                rows.append(env_steps_per_second(variant, n, args.steps))
+                save({"env": rows})
+        return {"env": rows}
     return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")), save)
 
 
@@ -148,6 +157,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--steps", type=int, default=50)
     s.add_argument("--c-seconds", type=float, default=2.0)
     s.add_argument("--variants", default="rigid,flex")
+    s.add_argument("--env", action="store_true",
+                   help="time the batched imitation env (control steps/s) instead of physics")
     s.set_defaults(fn=cmd_bench)
     for s in sub.choices.values():
         s.add_argument("--out", default=None, help="also write the JSON result to this file")

@@ -1,0 +1,56 @@
+"""Typed, frozen configuration of the imitation environment, with presets."""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """r = 50 r_q + 0.1 r_qdot + 1 r_act + 5 r_vel + 100 r_healthy (the paper's weights)."""
+
+    joint_pos: float = 50.0
+    joint_vel: float = 0.1
+    activation: float = 1.0
+    forward_vel: float = 5.0
+    healthy: float = 100.0
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    variant: str = "rigid"
+    """'rigid' or 'flex' (flex-native is MuJoCo C only)."""
+    clip: str = "models/clips/opensim_walk_cycle.npz"
+    """Reference clip (the clip format of mjxfoot.retarget.clip); it loops."""
+    ctrl_dt: float = 0.02
+    """Control period, s (50 Hz)."""
+    substeps: int = 10
+    """Physics steps per control step (500 Hz at the model's 2 ms)."""
+    episode_steps: int = 500
+    """Truncation after this many control steps (10 s)."""
+    target_speed: float = 1.25
+    """Forward-velocity target, m/s."""
+    weights: RewardWeights = RewardWeights()
+    joint_pos_scale: float = 2.0
+    """k in r_q = exp(-k sum_j (q_j - q*_j)^2), rad^-2."""
+    joint_vel_scale: float = 0.1
+    """k in r_qdot = exp(-k sum_j (qd_j - qd*_j)^2), (rad/s)^-2."""
+    forward_vel_scale: float = 4.0
+    """k in r_vel = exp(-k (v_com,x - target)^2), (m/s)^-2."""
+    min_pelvis_height: float = 0.6
+    """Fall: pelvis origin below this height, m."""
+    max_trunk_tilt: float = 0.8
+    """Fall: pelvis up-axis more than this from vertical, rad."""
+    max_tracking_rms: float = 0.6
+    """Fall: RMS joint error against the reference beyond this, rad."""
+    lookahead: tuple[int, ...] = (1, 2, 3)
+    """Control steps ahead at which the observation shows the reference."""
+
+    @classmethod
+    def tiny(cls, **kw) -> EnvConfig:
+        """For tests and laptops: short episodes."""
+        return cls(**{"episode_steps": 20, **kw})
+
+    @classmethod
+    def paper(cls, **kw) -> EnvConfig:
+        return cls(**kw)

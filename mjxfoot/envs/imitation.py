@@ -1,0 +1,153 @@
+"""The walking-imitation environment: pure `reset(key)` and `step(state, action)` on MJX.
+
+Action: 100 values in [-1, 1], one per muscle, mapped to the excitation u = (a + 1) / 2 in [0, 1]
+(MS-Human-700's muscles have ctrlrange [0, 1] and first-order activation dynamics).
+Control at 1 / ctrl_dt (50 Hz), `substeps` physics steps each (500 Hz).
+Observation layout: `ImitationEnv.obs_layout` (name -> slice), documented in docs/environment.md.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjxfoot import constants as c
+from mjxfoot.envs import rewards
+from mjxfoot.envs.config import EnvConfig
+from mjxfoot.envs.reference import from_clip, lookup, phase
+from mjxfoot.mjx_import import mjx
+from mjxfoot.model.build import build, to_mjx
+from mjxfoot.retarget.clip import load_clip
+
+ROOT_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
+
+
+@struct.dataclass
+class State:
+    data: mjx.Data
+    obs: jnp.ndarray
+    reward: jnp.ndarray
+    terminated: jnp.ndarray
+    truncated: jnp.ndarray
+    metrics: dict
+    info: dict  # step, t0 (reference time at reset), key
+
+
+class ImitationEnv:
+    """Holds the compiled model, the reference and the index arrays (resolved once)."""
+
+    def __init__(self, config: EnvConfig = EnvConfig(), model_dir=None):
+        self.config = config
+        self.built = build(config.variant, model_dir=model_dir)
+        self.mx = to_mjx(self.built)
+        m = self.built.model
+        self.skeletal_names = self.built.skeletal_joint_names
+        self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)
+        self.skel_q = jnp.asarray(self.built.skeletal_qpos)
+        self.skel_v = jnp.asarray(self.built.skeletal_qvel)
+        coupled = {m.joint(m.eq_obj1id[i]).name for i in range(m.neq)
+                   if m.eq_type[i] == 2 and m.eq_obj2id[i] >= 0}
+        self.tracked = jnp.asarray([i for i, n in enumerate(self.skeletal_names)
+                                    if n not in coupled and n not in ROOT_TRANSLATIONS])
+        self.forward = self.skeletal_names.index("pelvis_tx")
+        self.not_forward = jnp.asarray([i for i in range(len(self.skeletal_names))
+                                        if i != self.forward])
+        self.pelvis = m.body(c.ROOT_BODY).id
+        self.peak_force = jnp.asarray(m.actuator_gainprm[:, 2], jnp.float32)
+        self.obs_layout = self._layout()
+        self.obs_size = max(s.stop for s in self.obs_layout.values())
+
+    @property
+    def action_size(self) -> int:
+        return int(self.built.model.nu)
+
+    def _layout(self) -> dict[str, slice]:
+        n, nu = len(self.skeletal_names), self.action_size
+        sizes = [("joint_pos", n - 1), ("joint_vel", n), ("joint_acc", n), ("activation", nu),
+                 ("actuator_force", nu), ("com_pos", 3), ("com_vel", 3)]
+        for k in self.config.lookahead:
+            sizes += [(f"ref_joint_pos_error_{k}", n), (f"ref_joint_vel_{k}", n)]
+        sizes += [("phase", 2)]
+        out, start = {}, 0
+        for name, size in sizes:
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
+    def _time(self, info) -> jnp.ndarray:
+        return info["t0"] + info["step"] * self.config.ctrl_dt
+
+    def reset(self, key: jax.Array) -> State:
+        key, k_phase = jax.random.split(key)
+        t0 = jax.random.uniform(k_phase, (), minval=0.0, maxval=self.ref.period)
+        q_ref, v_ref = lookup(self.ref, t0)
+        data = mjx.make_data(self.mx)
+        data = data.replace(qpos=data.qpos.at[self.skel_q].set(q_ref),
+                            qvel=data.qvel.at[self.skel_v].set(v_ref))
+        data = mjx.forward(self.mx, data)
+        info = {"step": jnp.zeros((), jnp.int32), "t0": t0, "key": key}
+        zero = jnp.zeros(())
+        metrics = {f"reward/{k}": zero for k in self._term_names()}
+        return State(data, self._obs(data, info), zero, jnp.zeros((), bool), jnp.zeros((), bool),
+                     metrics, info)
+
+    def step(self, state: State, action: jnp.ndarray) -> State:
+        ctrl = jnp.clip((action + 1.0) * 0.5, 0.0, 1.0)
+        data = state.data.replace(ctrl=ctrl)
+        data = jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.mx, d), data)
+        info = {**state.info, "step": state.info["step"] + 1}
+        terms, fallen = self._terms(data, info)
+        w = self.config.weights
+        reward = sum(getattr(w, k) * v for k, v in terms.items())
+        truncated = (info["step"] >= self.config.episode_steps) & ~fallen
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        return State(data, self._obs(data, info), reward, fallen, truncated, metrics, info)
+
+    @staticmethod
+    def _term_names():
+        return ("joint_pos", "joint_vel", "activation", "forward_vel", "healthy")
+
+    def _terms(self, data, info):
+        cfg = self.config
+        q, v = data.qpos[self.skel_q], data.qvel[self.skel_v]
+        q_ref, v_ref = lookup(self.ref, self._time(info))
+        err = (q - q_ref)[self.tracked]
+        com_vel = self._com_vel(data)
+        fallen = self.fallen(data, err)
+        terms = {
+            "joint_pos": rewards.joint_pos(q[self.tracked], q_ref[self.tracked],
+                                           cfg.joint_pos_scale),
+            "joint_vel": rewards.joint_vel(v[self.tracked], v_ref[self.tracked],
+                                           cfg.joint_vel_scale),
+            "activation": rewards.activation(data.act),
+            "forward_vel": rewards.forward_vel(com_vel[0], cfg.target_speed, cfg.forward_vel_scale),
+            "healthy": rewards.healthy(fallen),
+        }
+        return terms, fallen
+
+    def fallen(self, data, tracking_error) -> jnp.ndarray:
+        """Pelvis too low, trunk tilted too far, or tracking lost (documented bounds)."""
+        cfg = self.config
+        height = data.xpos[self.pelvis, 2]
+        up = data.xmat[self.pelvis][:, 1]  # MS-Human-700 body frames are y-up
+        tilt = jnp.arccos(jnp.clip(up[2], -1.0, 1.0))
+        rms = jnp.sqrt(jnp.mean(tracking_error**2))
+        return (height < cfg.min_pelvis_height) | (tilt > cfg.max_trunk_tilt) | (
+            rms > cfg.max_tracking_rms)
+
+    def _com_vel(self, data) -> jnp.ndarray:
+        return mjx.subtree_vel(self.mx, data).subtree_linvel[self.pelvis]
+
+    def _obs(self, data, info) -> jnp.ndarray:
+        q, v = data.qpos[self.skel_q], data.qvel[self.skel_v]
+        com = data.subtree_com[self.pelvis] - data.xpos[self.pelvis]
+        parts = [q[self.not_forward], v, QACC_SCALE * data.qacc[self.skel_v], data.act,
+                 data.actuator_force / self.peak_force, com, self._com_vel(data)]
+        t = self._time(info)
+        for k in self.config.lookahead:
+            q_ref, v_ref = lookup(self.ref, t + k * self.config.ctrl_dt)
+            parts += [q_ref - q, v_ref]
+        parts.append(phase(self.ref, t))
+        return jnp.concatenate(parts)

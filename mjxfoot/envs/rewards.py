@@ -1,0 +1,35 @@
+"""Reward terms: pure, unscaled functions. The weights live in `EnvConfig.weights`.
+
+- joint_pos   r_q    = exp(-k_q * sum_j (q_j - q*_j)^2) over the tracked joints
+- joint_vel   r_qdot = exp(-k_v * sum_j (qd_j - qd*_j)^2) over the tracked joints
+- activation  r_act  = -mean_m a_m^2 over the 100 muscles (a penalty: <= 0)
+- forward_vel r_vel  = exp(-k_f * (v_com,x - v_target)^2)
+- healthy     r_h    = 1 while upright (not fallen), else 0
+The tracked joints are the independent skeletal joints without the root translation (the root's
+three rotations, hip x3, knee, ankle, subtalar, mtp per leg): no flex DoF, so the terms mean the
+same for the rigid and the flex model.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def joint_pos(q, q_ref, k):
+    return jnp.exp(-k * jnp.sum((q - q_ref) ** 2))
+
+
+def joint_vel(qd, qd_ref, k):
+    return jnp.exp(-k * jnp.sum((qd - qd_ref) ** 2))
+
+
+def activation(act):
+    return -jnp.mean(act**2)
+
+
+def forward_vel(v, target, k):
+    return jnp.exp(-k * (v - target) ** 2)
+
+
+def healthy(fallen):
+    return 1.0 - fallen.astype(jnp.float32)

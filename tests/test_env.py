@@ -1,0 +1,86 @@
+"""The imitation environment on the CPU: compiled once per module, tiny settings."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxfoot.envs import wrappers
+from mjxfoot.envs.config import EnvConfig
+from mjxfoot.envs.imitation import ImitationEnv
+
+WORLDS = 2
+
+
+@pytest.fixture(scope="module")
+def env(model_dir):
+    return ImitationEnv(EnvConfig.tiny(), model_dir=model_dir)
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+    return {"reset": jax.jit(env.reset), "step": jax.jit(env.step),
+            "batch_step": jax.jit(wrappers.batch_step(env)),
+            "batch_reset": jax.jit(lambda k: wrappers.batch_reset(env, k, WORLDS))}
+
+
+def test_same_spaces_for_rigid_and_flex(env, model_dir):
+    flex = ImitationEnv(EnvConfig.tiny(variant="flex"), model_dir=model_dir)
+    key = jax.random.PRNGKey(0)
+    shape = lambda e: jax.eval_shape(e.reset, key).obs.shape  # noqa: E731 (traced, not compiled)
+    assert shape(env) == shape(flex) == (env.obs_size,)
+    assert env.action_size == flex.action_size == 100
+    assert flex.obs_layout == env.obs_layout
+    assert 500 <= env.obs_size <= 600  # the paper's observation has 552 values
+
+
+def test_reference_state_scores_max_tracking(env, fns):
+    state = fns["reset"](jax.random.PRNGKey(3))
+    terms, fallen = jax.jit(env._terms)(state.data, state.info)
+    assert float(terms["joint_pos"]) == pytest.approx(1.0, abs=1e-5)
+    assert float(terms["joint_vel"]) == pytest.approx(1.0, abs=1e-4)
+    assert not bool(fallen) and float(terms["healthy"]) == 1.0
+
+
+def test_same_key_same_rollout_and_finite(env, fns):
+    def rollout(seed):
+        s = fns["reset"](jax.random.PRNGKey(seed))
+        key = jax.random.PRNGKey(seed + 100)
+        out = []
+        for _ in range(3):
+            key, k = jax.random.split(key)
+            s = fns["step"](s, jax.random.uniform(k, (env.action_size,), minval=-1, maxval=1))
+            out.append(np.asarray(s.data.qpos))
+        return np.array(out)
+
+    a, b = rollout(1), rollout(1)
+    np.testing.assert_array_equal(a, b)
+    assert np.isfinite(a).all()
+    assert not np.array_equal(a, rollout(2))
+
+
+def test_nonfinite_world_is_reset_and_counted(env, fns):
+    states = fns["batch_reset"](jax.random.PRNGKey(5))
+    actions = jnp.zeros((WORLDS, env.action_size))
+    clean = fns["batch_step"](states, actions)
+    poisoned = states.replace(data=states.data.replace(
+        qvel=states.data.qvel.at[0].set(jnp.nan)))
+    out = fns["batch_step"](poisoned, actions)
+    counts = np.asarray(out.metrics["perf/nonfinite_resets"])
+    np.testing.assert_array_equal(counts, [1.0, 0.0])
+    assert np.isfinite(np.asarray(out.obs)).all() and float(out.reward[0]) == 0.0
+    assert bool(out.terminated[0]) and int(out.info["step"][0]) == 0
+    # the other world is exactly what it would have been without the poisoned one
+    np.testing.assert_array_equal(np.asarray(out.data.qpos[1]), np.asarray(clean.data.qpos[1]))
+
+
+def test_termination_and_truncation_flags(env, fns):
+    state = fns["reset"](jax.random.PRNGKey(7))
+    last = state.replace(info={**state.info, "step": jnp.int32(env.config.episode_steps - 1)})
+    out = fns["step"](last, jnp.zeros(env.action_size))
+    assert bool(out.truncated) and not bool(out.terminated)
+    height = env.skeletal_names.index("pelvis_ty")
+    low = state.data.qpos.at[env.built.skeletal_qpos[height]].add(-0.6)
+    fell = fns["step"](state.replace(data=state.data.replace(qpos=low)), jnp.zeros(100))
+    assert bool(fell.terminated) and not bool(fell.truncated)
+    assert float(fell.metrics["reward/healthy"]) == 0.0
