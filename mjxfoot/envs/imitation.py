@@ -138,7 +138,7 @@ class ImitationEnv:
             rms > cfg.max_tracking_rms)
 
     def _com_vel(self, data) -> jnp.ndarray:
-        return mjx.subtree_vel(self.mx, data).subtree_linvel[self.pelvis]
+        return mjx.subtree_vel(self.mx, data)._impl.subtree_linvel[self.pelvis]
 
     def _obs(self, data, info) -> jnp.ndarray:
         q, v = data.qpos[self.skel_q], data.qvel[self.skel_v]
