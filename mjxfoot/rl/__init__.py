@@ -1,0 +1,1 @@
+"""Learners in JAX (flax, optax): PPO for now; SAC and the DynSyn actor follow."""

@@ -1,0 +1,46 @@
+"""Actor and critic MLPs (flax.linen)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax.numpy as jnp
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+    final_scale: float = 1.0
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = nn.swish(nn.Dense(h)(x))
+        return nn.Dense(self.out, kernel_init=nn.initializers.variance_scaling(
+            self.final_scale, "fan_in", "truncated_normal"))(x)
+
+
+class GaussianActor(nn.Module):
+    """Mean from an MLP, state-independent log standard deviation."""
+
+    hidden: Sequence[int]
+    actions: int
+    init_log_std: float = -0.5
+
+    @nn.compact
+    def __call__(self, obs):
+        mean = MLP(self.hidden, self.actions, final_scale=0.01)(obs)
+        log_std = self.param("log_std", nn.initializers.constant(self.init_log_std),
+                             (self.actions,))
+        return mean, jnp.broadcast_to(log_std, mean.shape)
+
+
+def gaussian_log_prob(x, mean, log_std):
+    """Sum over the last axis of the diagonal Gaussian log density."""
+    z = (x - mean) / jnp.exp(log_std)
+    return jnp.sum(-0.5 * z**2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+
+
+def gaussian_entropy(log_std):
+    return jnp.sum(log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e), axis=-1)

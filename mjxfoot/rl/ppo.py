@@ -1,0 +1,165 @@
+"""PPO for thousands of parallel worlds. One training iteration is one jitted function of
+(train state, env state): a `lax.scan` rollout, GAE with truncation bootstrapping, then epochs of
+minibatch updates of the clipped objective, value loss and entropy bonus. The host loop only times,
+logs and saves.
+
+The env contract: `step(env_state, action) -> env_state` batched over worlds, with `.obs` [B, n],
+`.reward`, `.terminated`, `.truncated` [B] and `.info["final_obs"]` (the observation before an
+auto-reset) -- what `mjxfoot.envs.wrappers.batch_step` returns.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from mjxfoot.rl.gae import gae
+from mjxfoot.rl.networks import MLP, GaussianActor, gaussian_entropy, gaussian_log_prob
+from mjxfoot.rl.normalize import RunningNorm
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    worlds: int = 4096
+    unroll: int = 32
+    """Control steps per world per iteration."""
+    epochs: int = 4
+    minibatches: int = 8
+    gamma: float = 0.99
+    lam: float = 0.95
+    clip: float = 0.2
+    value_coef: float = 0.5
+    entropy_coef: float = 1e-3
+    learning_rate: float = 3e-4
+    max_grad_norm: float = 1.0
+    actor_hidden: tuple[int, ...] = (512, 256, 256)
+    critic_hidden: tuple[int, ...] = (512, 256, 256)
+
+    @classmethod
+    def tiny(cls, **kw) -> PPOConfig:
+        """A few minutes on a 2-core CPU."""
+        return cls(**{"worlds": 16, "unroll": 16, "epochs": 4, "minibatches": 4,
+                      "actor_hidden": (32, 32), "critic_hidden": (32, 32), **kw})
+
+
+@struct.dataclass
+class TrainState:
+    actor: dict
+    critic: dict
+    opt_state: optax.OptState
+    norm: RunningNorm
+    key: jax.Array
+    iteration: jnp.ndarray
+
+
+@struct.dataclass
+class Transition:
+    obs: jnp.ndarray
+    action: jnp.ndarray
+    log_prob: jnp.ndarray
+    reward: jnp.ndarray
+    terminated: jnp.ndarray
+    ended: jnp.ndarray
+    next_obs: jnp.ndarray
+
+
+class PPO:
+    def __init__(self, config: PPOConfig, obs_size: int, action_size: int):
+        self.config = config
+        self.obs_size, self.action_size = obs_size, action_size
+        self.actor = GaussianActor(config.actor_hidden, action_size)
+        self.critic = MLP(config.critic_hidden, 1)
+        self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
+                                     optax.adam(config.learning_rate))
+
+    def init(self, key: jax.Array) -> TrainState:
+        key, ka, kc = jax.random.split(key, 3)
+        dummy = jnp.zeros((1, self.obs_size))
+        actor, critic = self.actor.init(ka, dummy), self.critic.init(kc, dummy)
+        opt_state = self.optimizer.init((actor, critic))
+        return TrainState(actor, critic, opt_state, RunningNorm.create(self.obs_size), key,
+                          jnp.zeros((), jnp.int32))
+
+    def policy(self, ts: TrainState, obs, key, deterministic: bool = False):
+        mean, log_std = self.actor.apply(ts.actor, ts.norm(obs))
+        if deterministic:
+            return mean, gaussian_log_prob(mean, mean, log_std)
+        action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        return action, gaussian_log_prob(action, mean, log_std)
+
+    def rollout(self, ts: TrainState, env_state, env_step, key):
+        """`unroll` steps of all worlds: (final env state, Transition [T, B, ...])."""
+        def one(carry, k):
+            state = carry
+            action, log_prob = self.policy(ts, state.obs, k)
+            nxt = env_step(state, action)
+            tr = Transition(state.obs, action, log_prob, nxt.reward, nxt.terminated,
+                            nxt.terminated | nxt.truncated, nxt.info["final_obs"])
+            return nxt, tr
+
+        return jax.lax.scan(one, env_state, jax.random.split(key, self.config.unroll))
+
+    def loss(self, params, norm: RunningNorm, batch: Transition, advantages, targets):
+        """Clipped surrogate + value loss - entropy bonus; returns (loss, metrics)."""
+        cfg = self.config
+        actor, critic = params
+        mean, log_std = self.actor.apply(actor, norm(batch.obs))
+        ratio = jnp.exp(gaussian_log_prob(batch.action, mean, log_std) - batch.log_prob)
+        adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+        surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv)
+        value = self.critic.apply(critic, norm(batch.obs))[..., 0]
+        value_loss = 0.5 * jnp.mean((value - targets) ** 2)
+        entropy = jnp.mean(gaussian_entropy(log_std))
+        total = -jnp.mean(surrogate) + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+        return total, {"train/policy_loss": -jnp.mean(surrogate), "train/value_loss": value_loss,
+                       "train/entropy": entropy,
+                       "train/clip_fraction": jnp.mean(jnp.abs(ratio - 1) > cfg.clip)}
+
+    def advantages(self, ts: TrainState, traj: Transition):
+        values = self.critic.apply(ts.critic, ts.norm(traj.obs))[..., 0]
+        next_values = self.critic.apply(ts.critic, ts.norm(traj.next_obs))[..., 0]
+        return gae(traj.reward, values, next_values, traj.terminated, traj.ended,
+                   self.config.gamma, self.config.lam)
+
+    def update(self, ts: TrainState, traj: Transition, advantages, targets, key):
+        """Epochs of shuffled minibatch steps over the flattened [T * B] batch."""
+        cfg = self.config
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]),
+                            (traj, advantages, targets))
+        n = flat[1].shape[0]
+        grad_fn = jax.value_and_grad(self.loss, has_aux=True)
+
+        def minibatch(carry, idx):
+            params, opt_state = carry
+            batch, adv, tgt = jax.tree.map(lambda x: x[idx], flat)
+            (_, metrics), grads = grad_fn(params, ts.norm, batch, adv, tgt)
+            updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            return (optax.apply_updates(params, updates), opt_state), metrics
+
+        def epoch(carry, k):
+            perm = jax.random.permutation(k, n).reshape(cfg.minibatches, -1)
+            return jax.lax.scan(minibatch, carry, perm)
+
+        keys = jax.random.split(key, cfg.epochs)
+        (params, opt_state), metrics = jax.lax.scan(epoch, ((ts.actor, ts.critic), ts.opt_state),
+                                                    keys)
+        ts = ts.replace(actor=params[0], critic=params[1], opt_state=opt_state)
+        return ts, jax.tree.map(jnp.mean, metrics)
+
+    def make_iteration(self, env_step):
+        """A jitted (train state, env state) -> (train state, env state, metrics)."""
+        def iteration(ts: TrainState, env_state):
+            key, k_roll, k_upd = jax.random.split(ts.key, 3)
+            env_state, traj = self.rollout(ts, env_state, env_step, k_roll)
+            ts = ts.replace(norm=ts.norm.update(traj.obs), key=key)
+            adv, targets = self.advantages(ts, traj)
+            ts, metrics = self.update(ts, traj, adv, targets, k_upd)
+            metrics = {**metrics, "train/reward_per_step": jnp.mean(traj.reward),
+                       "train/episodes_ended": jnp.sum(traj.ended)}
+            return ts.replace(iteration=ts.iteration + 1), env_state, metrics
+
+        return jax.jit(iteration)

@@ -1,0 +1,101 @@
+"""PPO pieces against hand-computed values, and a tiny training run on a toy task."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from mjxfoot.rl.gae import gae
+from mjxfoot.rl.networks import gaussian_log_prob
+from mjxfoot.rl.normalize import RunningNorm
+from mjxfoot.rl.ppo import PPO, PPOConfig, Transition
+
+
+def test_gae_by_hand():
+    # one world, three steps; step 1 is truncated (bootstrap from V(final obs) = 5), step 2 runs on
+    r = jnp.array([[1.0], [2.0], [3.0]])
+    v = jnp.array([[0.5], [1.0], [2.0]])
+    v_next = jnp.array([[1.0], [5.0], [4.0]])
+    term = jnp.zeros((3, 1), bool)
+    ended = jnp.array([[False], [True], [False]])
+    g, lam = 0.9, 0.8
+    d = [1 + g * 1.0 - 0.5, 2 + g * 5.0 - 1.0, 3 + g * 4.0 - 2.0]
+    a2 = d[2]
+    a1 = d[1]  # the episode ended at step 1: no recursion across it
+    a0 = d[0] + g * lam * a1
+    adv, targets = gae(r, v, v_next, term, ended, g, lam)
+    np.testing.assert_allclose(adv[:, 0], [a0, a1, a2], rtol=1e-6)
+    np.testing.assert_allclose(targets, adv + v, rtol=1e-6)
+    adv_t, _ = gae(r, v, v_next, ended, ended, g, lam)  # terminated instead: no bootstrap
+    assert float(adv_t[1, 0]) == pytest.approx(2 - 1.0)
+
+
+def test_normalizer_matches_numpy():
+    x = np.random.default_rng(0).normal(3.0, 2.0, (50, 4))
+    norm = RunningNorm.create(4).update(jnp.asarray(x[:20])).update(jnp.asarray(x[20:]))
+    np.testing.assert_allclose(norm.mean, x.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(norm.var, x.var(0), rtol=1e-4)
+
+
+def test_clipped_loss_by_hand():
+    ppo = PPO(PPOConfig.tiny(entropy_coef=0.0, value_coef=0.0), obs_size=2, action_size=1)
+    ts = ppo.init(jax.random.PRNGKey(0))
+    obs = jnp.array([[0.1, 0.2], [0.3, -0.1]])
+    mean, log_std = ppo.actor.apply(ts.actor, ts.norm(obs))
+    action = mean + 0.3
+    logp_new = gaussian_log_prob(action, mean, log_std)
+    old = logp_new - jnp.array([0.5, -0.5])  # ratios e^0.5 and e^-0.5, both outside the clip
+    adv = jnp.array([1.0, -1.0])
+    tr = Transition(obs, action, old, jnp.zeros(2), jnp.zeros(2, bool), jnp.zeros(2, bool), obs)
+    loss, m = ppo.loss((ts.actor, ts.critic), ts.norm, tr, adv, jnp.zeros(2))
+    a = (adv - adv.mean()) / (adv.std() + 1e-8)
+    r = np.exp([0.5, -0.5])
+    expected = -np.mean(np.minimum(r * a, np.clip(r, 0.8, 1.2) * a))
+    assert float(loss) == pytest.approx(expected, rel=1e-5)
+    assert float(m["train/clip_fraction"]) == 1.0
+
+
+@struct.dataclass
+class PointState:
+    x: jnp.ndarray
+    obs: jnp.ndarray
+    reward: jnp.ndarray
+    terminated: jnp.ndarray
+    truncated: jnp.ndarray
+    info: dict
+
+
+def _point_env(worlds, horizon=20):
+    """Drive a 2-D point to the origin: obs x, action velocity, reward -|x|^2."""
+    def reset(key):
+        x = jax.random.uniform(key, (worlds, 2), minval=-1, maxval=1)
+        z = jnp.zeros(worlds)
+        return PointState(x, x, z, z > 0, z > 0, {"t": jnp.zeros(worlds, jnp.int32),
+                                                     "key": key, "final_obs": x})
+
+    def step(s, a):
+        x = s.x + 0.1 * jnp.clip(a, -1, 1)
+        t = s.info["t"] + 1
+        trunc = t >= horizon
+        key, k = jax.random.split(s.info["key"])
+        fresh = jax.random.uniform(k, (worlds, 2), minval=-1, maxval=1)
+        x_next = jnp.where(trunc[:, None], fresh, x)
+        return PointState(x_next, x_next, -jnp.sum(x**2, -1), jnp.zeros(worlds, bool), trunc,
+                          {"t": jnp.where(trunc, 0, t), "key": key, "final_obs": x})
+
+    return reset, step
+
+
+def test_tiny_training_improves_return():
+    cfg = PPOConfig.tiny(learning_rate=3e-3)
+    reset, step = _point_env(cfg.worlds)
+    ppo = PPO(cfg, obs_size=2, action_size=2)
+    ts, env_state = ppo.init(jax.random.PRNGKey(1)), reset(jax.random.PRNGKey(2))
+    iteration = ppo.make_iteration(step)
+    rewards = []
+    for _ in range(40):
+        ts, env_state, metrics = iteration(ts, env_state)
+        rewards.append(float(metrics["train/reward_per_step"]))
+    assert np.mean(rewards[-5:]) > 0.5 * np.mean(rewards[:5]), rewards  # rewards are negative
+    assert int(ts.iteration) == 40
