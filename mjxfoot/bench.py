@@ -17,6 +17,16 @@ from mjxfoot.mjx_import import mjx
 from mjxfoot.model.build import BuiltModel, build, to_mjx
 
 
+def _timed_twice(run, *args):
+    """(second result, first-call seconds, second-call seconds): the first call compiles."""
+    t0 = time.perf_counter()
+    first = jax.block_until_ready(run(*args))
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    second = jax.block_until_ready(run(*(first if isinstance(first, tuple) else (first,))))
+    return second, first_s, time.perf_counter() - t0
+
+
 def constraint_sizes(built: BuiltModel) -> dict:
     """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows."""
     mx = to_mjx(built)
@@ -40,13 +50,7 @@ def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed:
             return jax.vmap(lambda x: mjx.step(mx, x))(d), None
         return jax.lax.scan(body, d, None, length=steps)[0]
 
-    d = jax.jit(jax.vmap(init))(key)
-    t0 = time.perf_counter()
-    d1 = jax.block_until_ready(run(d))
-    compile_and_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    d2 = jax.block_until_ready(run(d1))
-    elapsed = time.perf_counter() - t0
+    d2, compile_and_first, elapsed = _timed_twice(run, jax.jit(jax.vmap(init))(key))
     finite = bool(jnp.all(jnp.isfinite(d2.qpos)))
     return {"worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / elapsed,
             "run_s": elapsed, "compile_s": max(compile_and_first - elapsed, 0.0), "finite": finite}
@@ -119,13 +123,7 @@ def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int =
         return jax.lax.scan(body, (states, key), None, length=steps)[0]
 
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
-    key = jax.random.PRNGKey(seed + 1)
-    t0 = time.perf_counter()
-    carry = jax.block_until_ready(run(states, key))
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    carry = jax.block_until_ready(run(*carry))
-    elapsed = time.perf_counter() - t0
+    carry, first, elapsed = _timed_twice(run, states, jax.random.PRNGKey(seed + 1))
     resets = float(jnp.sum(carry[0].metrics["perf/nonfinite_resets"]))
     return {"variant": variant, "worlds": worlds, "steps": steps,
             "control_steps_per_s": worlds * steps / elapsed, "compile_s": max(first - elapsed, 0),

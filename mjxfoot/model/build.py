@@ -67,20 +67,21 @@ def foot_meshes(mesh_dir: str | os.PathLike | None = None) -> dict[str, fm.FootM
     return meshes
 
 
+def capsule_bottom(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> float:
+    """World height of a capsule's lowest surface point at the current pose."""
+    axis_z = data.geom_xmat[geom].reshape(3, 3)[2, 2]
+    return data.geom_xpos[geom][2] - abs(axis_z) * model.geom_size[geom, 1] - model.geom_size[
+        geom, 0]
+
+
 def _rigid_sole(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.ndarray:
     """World heel-back x, mid y and lowest z of the rigid foot's capsules at the current pose."""
-    pts = []
-    for name in c.RIGID_FOOT_GEOMS[side]:
-        g = model.geom(name).id
-        r, half = model.geom_size[g, :2]
-        axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
-        for s in (-1.0, 1.0):
-            pts.append(data.geom_xpos[g] + s * half * axis)
-    pts = np.array(pts)
-    r_max = max(model.geom_size[model.geom(n).id, 0] for n in c.RIGID_FOOT_GEOMS[side])
-    lows = [p[2] - model.geom_size[model.geom(n).id, 0] for p, n in
-            zip(pts, np.repeat(c.RIGID_FOOT_GEOMS[side], 2), strict=True)]
-    return np.array([pts[:, 0].min() - r_max, pts[:, 1].mean(), min(lows)])
+    geoms = [model.geom(n).id for n in c.RIGID_FOOT_GEOMS[side]]
+    ends = np.array([data.geom_xpos[g] + s * model.geom_size[g, 1]
+                     * data.geom_xmat[g].reshape(3, 3)[:, 2] for g in geoms for s in (-1.0, 1.0)])
+    r_max = model.geom_size[geoms, 0].max()
+    low = min(capsule_bottom(model, data, g) for g in geoms)
+    return np.array([ends[:, 0].min() - r_max, ends[:, 1].mean(), low])
 
 
 def foot_placement(model: mujoco.MjModel, side: str, mesh: fm.FootMesh) -> FootPlacement:

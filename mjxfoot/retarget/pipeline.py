@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from mjxfoot import constants as c
+from mjxfoot.model.build import capsule_bottom
 from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget.clip import CLIP_FPS, Clip
 
@@ -29,16 +30,20 @@ class Processing:
     the per-frame minimum) is at the floor: the clip's feet neither float nor sink."""
 
 
-def heel_heights(model: mujoco.MjModel, qpos: np.ndarray, side: str = "r") -> np.ndarray:
-    """[T] world height of the bottom of the heel (the rigid heel capsule) along a trajectory."""
+def capsule_bottoms(model: mujoco.MjModel, qpos: np.ndarray, geoms: list[int]) -> np.ndarray:
+    """[T, G] world height of each capsule's lowest point along a joint trajectory."""
     data = mujoco.MjData(model)
-    heel = model.geom(c.RIGID_FOOT_GEOMS[side][0]).id
-    out = np.empty(len(qpos))
+    out = np.empty((len(qpos), len(geoms)))
     for t, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        out[t] = _capsule_bottom(model, data, heel)
+        out[t] = [capsule_bottom(model, data, g) for g in geoms]
     return out
+
+
+def heel_heights(model: mujoco.MjModel, qpos: np.ndarray, side: str = "r") -> np.ndarray:
+    """[T] world height of the bottom of the heel (the rigid heel capsule) along a trajectory."""
+    return capsule_bottoms(model, qpos, [model.geom(c.RIGID_FOOT_GEOMS[side][0]).id])[:, 0]
 
 
 def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Processing,
@@ -120,19 +125,8 @@ def retarget_qpos(path, proc: Processing = Processing(), model_dir=None, source_
 
 def ground_offset(model: mujoco.MjModel, qpos: np.ndarray, percentile: float = 2.0) -> float:
     """Height of the rigid feet's lowest capsule point, low percentile over frames (m)."""
-    data = mujoco.MjData(model)
     geoms = [model.geom(n).id for side in c.SIDES for n in c.RIGID_FOOT_GEOMS[side]]
-    lows = []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        lows.append(min(_capsule_bottom(model, data, g) for g in geoms))
-    return float(np.percentile(lows, percentile))
-
-
-def _capsule_bottom(model, data, g) -> float:
-    axis_z = data.geom_xmat[g].reshape(3, 3)[2, 2]
-    return data.geom_xpos[g][2] - abs(axis_z) * model.geom_size[g, 1] - model.geom_size[g, 0]
+    return float(np.percentile(capsule_bottoms(model, qpos, geoms).min(axis=1), percentile))
 
 
 def retarget_points_file(traj, corr_of, proc: Processing = Processing(), model_dir=None,
