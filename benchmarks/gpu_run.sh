@@ -1,10 +1,13 @@
 #!/bin/bash
 # One device-tool call: install the carried wheels, then the model-stack benchmark.
-# Usage on the GPU machine (carry [".whl"]): bash benchmarks/gpu_run.sh
+# Usage on the GPU machine (carry [".whl", ".devshared"]): bash benchmarks/gpu_run.sh
+# ../shared does not travel to the device: copy ../shared/models/ms-human-700 to
+# .devshared/models/ (ignored through .git/info/exclude) and carry it.
 # Each part has its own time limit and saves after every measurement, so a cut keeps results.
 set -uo pipefail
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache
+[ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
 OUT=${OUT:-/tmp/out}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \

@@ -1,4 +1,5 @@
-"""Command line: `mjxfoot retarget | validate-flex | validate-mjx | bench | foot-mesh | build`."""
+"""Command line: `mjxfoot train | retarget | validate-flex | validate-mjx | bench | foot-mesh |
+build`."""
 
 from __future__ import annotations
 
@@ -119,6 +120,25 @@ def cmd_retarget(args) -> dict:
     return {"clip": str(args.clip), "source": clip.source, **report}
 
 
+def cmd_train(args) -> dict:
+    from mjxfoot import config_io
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.rl import loop
+    from mjxfoot.rl.config import resolve
+
+    setup_jax()
+    run_dir = Path(args.run_dir or f"runs/{args.stage}-{args.learner or 'ppo'}-{args.preset}")
+    saved = config_io.load_json(run_dir / "config.json") if args.resume else None
+    cfg = resolve(args.preset, args.stage, args.learner, tuple(args.set), saved,
+                  loop.RESUMABLE_OVERRIDES)
+    run = loop.prepare(cfg, run_dir, resume=args.resume, init_from=args.init_from,
+                       model_dir=args.model_dir)
+    metrics = loop.train(run, max_iterations=args.max_iterations, progress=not args.no_progress)
+    return {"run_dir": str(run_dir), "env_steps": run.env_steps,
+            "iterations": int(run.ts.iteration), "train_wall_s": round(run.wall_s, 1),
+            "policy": str(run_dir / "policy.npz"), "last": metrics}
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -160,6 +180,22 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--env", action="store_true",
                    help="time the batched imitation env (control steps/s) instead of physics")
     s.set_defaults(fn=cmd_bench)
+    s = sub.add_parser("train", help="train a walking policy (stage 1 rigid, stage 2 flex)")
+    s.add_argument("--stage", choices=("rigid", "flex"), default=None,
+                   help="the model variant (default: the preset's, rigid)")
+    s.add_argument("--preset", choices=("tiny", "paper"), default="paper")
+    s.add_argument("--learner", choices=("ppo", "sac"), default=None)
+    s.add_argument("--run-dir", default=None, help="default runs/<stage>-<learner>-<preset>")
+    s.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
+    s.add_argument("--init-from", default=None,
+                   help="stage 2: start from this stage-1 run folder's latest checkpoint")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field, e.g. --set ppo.worlds=2048 (repeatable)")
+    s.add_argument("--max-iterations", type=int, default=None,
+                   help="stop after this many iterations (a chunk; --resume continues)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_train)
     for s in sub.choices.values():
         s.add_argument("--out", default=None, help="also write the JSON result to this file")
     return p

@@ -7,6 +7,11 @@ MENAGERIE_NAME = "ms_human_700"
 FLOOR_GEOM = "floor"
 ROOT_BODY = "pelvis"
 INIT_KEY = "init"
+FORWARD_JOINT = "pelvis_tx"  # the root's forward translation (world x)
+HEIGHT_JOINT = "pelvis_ty"  # the root's vertical translation (world z through the y-up frames)
+ROOT_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
+ROOT_JOINTS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
+               "pelvis_tz")
 
 SIDES = ("r", "l")
 

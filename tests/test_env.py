@@ -84,16 +84,3 @@ def test_termination_and_truncation_flags(env, fns):
     fell = fns["step"](state.replace(data=state.data.replace(qpos=low)), jnp.zeros(100))
     assert bool(fell.terminated) and not bool(fell.truncated)
     assert float(fell.metrics["reward/healthy"]) == 0.0
-
-
-def test_ppo_iteration_on_the_env(env):
-    """One PPO iteration (rollout + GAE + updates) compiles and runs on the real env."""
-    from mjxfoot.rl.ppo import PPO, PPOConfig
-
-    cfg = PPOConfig.tiny(worlds=WORLDS, unroll=4, epochs=1, minibatches=2)
-    ppo = PPO(cfg, env.obs_size, env.action_size)
-    ts = ppo.init(jax.random.PRNGKey(0))
-    states = wrappers.batch_reset(env, jax.random.PRNGKey(1), WORLDS)
-    ts, states, metrics = ppo.make_iteration(wrappers.batch_step(env))(ts, states)
-    assert all(np.isfinite(float(v)) for v in metrics.values())
-    assert int(ts.iteration) == 1

@@ -20,7 +20,6 @@ from mjxfoot.mjx_import import mjx
 from mjxfoot.model.build import build, to_mjx
 from mjxfoot.retarget.clip import load_clip
 
-ROOT_TRANSLATIONS = ("pelvis_tx", "pelvis_ty", "pelvis_tz")
 QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
 
 
@@ -50,8 +49,8 @@ class ImitationEnv:
         coupled = {m.joint(m.eq_obj1id[i]).name for i in range(m.neq)
                    if m.eq_type[i] == 2 and m.eq_obj2id[i] >= 0}
         self.tracked = jnp.asarray([i for i, n in enumerate(self.skeletal_names)
-                                    if n not in coupled and n not in ROOT_TRANSLATIONS])
-        self.forward = self.skeletal_names.index("pelvis_tx")
+                                    if n not in coupled and n not in c.ROOT_TRANSLATIONS])
+        self.forward = self.skeletal_names.index(c.FORWARD_JOINT)
         self.not_forward = jnp.asarray([i for i in range(len(self.skeletal_names))
                                         if i != self.forward])
         self.pelvis = m.body(c.ROOT_BODY).id

@@ -6,9 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from mjxfoot import constants as c
 from mjxfoot.retarget.clip import Clip
-
-FORWARD_JOINT = "pelvis_tx"
 
 
 @struct.dataclass
@@ -30,7 +29,7 @@ def from_clip(clip: Clip, joint_names: list[str]) -> Reference:
     idx = [clip.joint_names.index(n) for n in joint_names]
     q, v = np.asarray(clip.qpos)[:, idx], np.asarray(clip.qvel)[:, idx]
     advance = np.zeros(len(joint_names))
-    f = joint_names.index(FORWARD_JOINT)
+    f = joint_names.index(c.FORWARD_JOINT)
     advance[f] = q[-1, f] - q[0, f] + (q[-1, f] - q[-2, f])
     return Reference(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32),
                      jnp.asarray(advance, jnp.float32), 1.0 / clip.fps)

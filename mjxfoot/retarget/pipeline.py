@@ -12,8 +12,6 @@ from mjxfoot.model.build import capsule_bottom
 from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget.clip import CLIP_FPS, Clip
 
-FORWARD_JOINT = "pelvis_tx"  # the root's forward translation (world x)
-
 
 @dataclasses.dataclass(frozen=True)
 class Processing:
@@ -51,20 +49,20 @@ def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Proce
     """Resample to 100 Hz, filter, optionally cut a looping cycle, differentiate."""
     q = sig.resample(qpos, fps, CLIP_FPS)
     shift = -ground_offset(model, q) if proc.ground else 0.0
-    q[:, names.index("pelvis_ty")] += shift
+    q[:, names.index(c.HEIGHT_JOINT)] += shift
     loop = proc.loop
     if proc.cutoff_hz:
-        q = _filter(q, proc.cutoff_hz, loop, names.index(FORWARD_JOINT))
+        q = _filter(q, proc.cutoff_hz, loop, names.index(c.FORWARD_JOINT))
     strikes = sig.heel_strikes(heel_heights(model, q), loop=loop)
     if proc.one_cycle:
         if len(strikes) < 2:
             raise ValueError(f"{source}: found {len(strikes)} right heel strike(s); a cycle "
                              "needs two (use a longer input or drop --one-cycle)")
-        q = sig.cut_cycle(q, strikes[0], strikes[1], [names.index(FORWARD_JOINT)])
+        q = sig.cut_cycle(q, strikes[0], strikes[1], [names.index(c.FORWARD_JOINT)])
         loop = True
     q, clipped = _clip_to_limits(model, q)
     if loop:  # central differences across the seam, with one cycle's forward travel added
-        adv = _cycle_advance(q, names.index(FORWARD_JOINT))
+        adv = _cycle_advance(q, names.index(c.FORWARD_JOINT))
         padded = np.concatenate([q[-1:] - adv, q, q[:1] + adv])
         qvel = sig.velocities(padded, CLIP_FPS)[1:-1]
     else:
@@ -102,7 +100,7 @@ def _cycle_advance(q, forward):
 
 def _report(clip: Clip, strikes, loop: bool, input_loops: bool) -> dict:
     """Numbers of the clip; heel strikes and cycles are those found in the input."""
-    fwd = clip.column(FORWARD_JOINT)
+    fwd = clip.column(c.FORWARD_JOINT)
     span = clip.duration + (1.0 / clip.fps if loop else 0.0)
     travel = fwd[-1] - fwd[0] + (fwd[-1] - fwd[-2] if loop else 0.0)
     return {"frames": len(clip.qpos), "duration_s": clip.duration, "fps": clip.fps,

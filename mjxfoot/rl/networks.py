@@ -44,3 +44,36 @@ def gaussian_log_prob(x, mean, log_std):
 
 def gaussian_entropy(log_std):
     return jnp.sum(log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e), axis=-1)
+
+
+class SquashedGaussianActor(nn.Module):
+    """SAC's actor: a state-dependent Gaussian in the pre-tanh space; actions are tanh(u)."""
+
+    hidden: Sequence[int]
+    actions: int
+    min_log_std: float = -5.0
+    max_log_std: float = 2.0
+
+    @nn.compact
+    def __call__(self, obs):
+        out = MLP(self.hidden, 2 * self.actions, final_scale=0.01)(obs)
+        mean, raw = jnp.split(out, 2, axis=-1)
+        log_std = self.min_log_std + 0.5 * (self.max_log_std - self.min_log_std) * (
+            jnp.tanh(raw) + 1.0)
+        return mean, log_std
+
+
+def squashed_log_prob(u, mean, log_std):
+    """log density of a = tanh(u), u ~ N(mean, std): Gaussian minus log|da/du| (stable form)."""
+    log_det = 2.0 * (jnp.log(2.0) - u - nn.softplus(-2.0 * u))
+    return gaussian_log_prob(u, mean, log_std) - jnp.sum(log_det, axis=-1)
+
+
+class QNetwork(nn.Module):
+    """Q(s, a) from the concatenated (normalized) observation and action."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs, action):
+        return MLP(self.hidden, 1)(jnp.concatenate([obs, action], axis=-1))[..., 0]

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from mjxfoot.rl.dynsyn import ActionMap
 from mjxfoot.rl.gae import gae
 from mjxfoot.rl.networks import MLP, GaussianActor, gaussian_entropy, gaussian_log_prob
 from mjxfoot.rl.normalize import RunningNorm
@@ -36,6 +37,8 @@ class PPOConfig:
     entropy_coef: float = 1e-3
     learning_rate: float = 3e-4
     max_grad_norm: float = 1.0
+    reward_scale: float = 0.01
+    """Multiplies rewards in GAE (the paper's reward reaches ~156 per step)."""
     actor_hidden: tuple[int, ...] = (512, 256, 256)
     critic_hidden: tuple[int, ...] = (512, 256, 256)
 
@@ -68,10 +71,16 @@ class Transition:
 
 
 class PPO:
-    def __init__(self, config: PPOConfig, obs_size: int, action_size: int):
+    name = "ppo"
+
+    def __init__(self, config: PPOConfig, obs_size: int, action_size: int,
+                 action_map: ActionMap | None = None, total_iterations: int = 1):
+        del total_iterations  # constant learning rate
         self.config = config
         self.obs_size, self.action_size = obs_size, action_size
-        self.actor = GaussianActor(config.actor_hidden, action_size)
+        self.action_map = action_map or ActionMap.identity()
+        self.latent_size = self.action_map.latent_size(action_size)
+        self.actor = GaussianActor(config.actor_hidden, self.latent_size)
         self.critic = MLP(config.critic_hidden, 1)
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
                                      optax.adam(config.learning_rate))
@@ -84,19 +93,37 @@ class PPO:
         return TrainState(actor, critic, opt_state, RunningNorm.create(self.obs_size), key,
                           jnp.zeros((), jnp.int32))
 
-    def policy(self, ts: TrainState, obs, key, deterministic: bool = False):
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.config.worlds * self.config.unroll
+
+    prefill_iterations = 0
+
+    def amplitude(self, ts: TrainState):
+        return self.action_map.amplitude(ts.iteration * self.steps_per_iteration)
+
+    def sample(self, ts: TrainState, obs, key):
+        """(latent action, log-probability) from the Gaussian actor."""
         mean, log_std = self.actor.apply(ts.actor, ts.norm(obs))
+        latent = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        return latent, gaussian_log_prob(latent, mean, log_std)
+
+    def policy(self, ts: TrainState, obs, key, deterministic: bool = False):
+        """Env action in [-1, 1] (through the action map)."""
         if deterministic:
-            return mean, gaussian_log_prob(mean, mean, log_std)
-        action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
-        return action, gaussian_log_prob(action, mean, log_std)
+            latent = self.actor.apply(ts.actor, ts.norm(obs))[0]
+        else:
+            latent = self.sample(ts, obs, key)[0]
+        return self.action_map(latent, self.amplitude(ts))
 
     def rollout(self, ts: TrainState, env_state, env_step, key):
         """`unroll` steps of all worlds: (final env state, Transition [T, B, ...])."""
+        amp = self.amplitude(ts)
+
         def one(carry, k):
             state = carry
-            action, log_prob = self.policy(ts, state.obs, k)
-            nxt = env_step(state, action)
+            action, log_prob = self.sample(ts, state.obs, k)
+            nxt = env_step(state, self.action_map(action, amp))
             tr = Transition(state.obs, action, log_prob, nxt.reward, nxt.terminated,
                             nxt.terminated | nxt.truncated, nxt.info["final_obs"])
             return nxt, tr
@@ -122,8 +149,9 @@ class PPO:
     def advantages(self, ts: TrainState, traj: Transition):
         values = self.critic.apply(ts.critic, ts.norm(traj.obs))[..., 0]
         next_values = self.critic.apply(ts.critic, ts.norm(traj.next_obs))[..., 0]
-        return gae(traj.reward, values, next_values, traj.terminated, traj.ended,
-                   self.config.gamma, self.config.lam)
+        cfg = self.config
+        return gae(cfg.reward_scale * traj.reward, values, next_values, traj.terminated,
+                   traj.ended, cfg.gamma, cfg.lam)
 
     def update(self, ts: TrainState, traj: Transition, advantages, targets, key):
         """Epochs of shuffled minibatch steps over the flattened [T * B] batch."""
@@ -159,7 +187,8 @@ class PPO:
             adv, targets = self.advantages(ts, traj)
             ts, metrics = self.update(ts, traj, adv, targets, k_upd)
             metrics = {**metrics, "train/reward_per_step": jnp.mean(traj.reward),
-                       "train/episodes_ended": jnp.sum(traj.ended)}
+                       "train/episodes_ended": jnp.sum(traj.ended),
+                       "train/dynsyn_amplitude": self.amplitude(ts)}
             return ts.replace(iteration=ts.iteration + 1), env_state, metrics
 
         return jax.jit(iteration)

@@ -1,0 +1,97 @@
+"""Typed config dataclasses to and from JSON, and `a.b=value` command-line overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import typing
+from pathlib import Path
+
+from mjxfoot.errors import MjxfootError
+
+
+class ConfigError(MjxfootError):
+    """A malformed config file or override."""
+
+
+def to_dict(cfg) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(cls, doc: dict, source: str = "config"):
+    """Rebuild a (nested) frozen dataclass; unknown keys are an error, missing keys default."""
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{source}: expected a mapping for {cls.__name__}, got {doc!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(doc) - names
+    if unknown:
+        raise ConfigError(f"{source}: unknown {cls.__name__} field(s) {sorted(unknown)}; "
+                          f"known: {sorted(names)}")
+    kw = {k: _coerce(hints[k], v, f"{source}.{k}") for k, v in doc.items()}
+    return cls(**kw)
+
+
+def _coerce(tp, value, where: str):
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, where)
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        (item, *_rest) = typing.get_args(tp)
+        if isinstance(value, str):
+            value = [v for v in value.split(",") if v.strip()]
+        return tuple(_coerce(item, v, where) for v in value)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return None if value in (None, "None", "none") else _coerce(args[0], value, where)
+    try:
+        if tp is bool and isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError(value)
+            return value.lower() in ("true", "1", "yes")
+        if tp in (int, float, str, bool):
+            return tp(value) if not (tp is int and isinstance(value, str)) else int(float(value))
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{where}: {value!r} is not a valid {tp.__name__}") from e
+    return value
+
+
+def override(cfg, assignment: str):
+    """Apply one `section.field=value` override to a frozen dataclass tree."""
+    if "=" not in assignment:
+        raise ConfigError(f"override {assignment!r}: expected key=value, e.g. ppo.worlds=2048")
+    key, value = assignment.split("=", 1)
+    return _set(cfg, key.strip().split("."), value.strip(), key)
+
+
+def _set(cfg, path: list[str], value: str, full: str):
+    names = {f.name for f in dataclasses.fields(cfg)}
+    head = path[0]
+    if head not in names:
+        raise ConfigError(f"override {full!r}: {type(cfg).__name__} has no field {head!r}; "
+                          f"fields: {sorted(names)}")
+    current = getattr(cfg, head)
+    if len(path) > 1:
+        if not dataclasses.is_dataclass(current):
+            raise ConfigError(f"override {full!r}: {head!r} is not a section")
+        return dataclasses.replace(cfg, **{head: _set(current, path[1:], value, full)})
+    tp = typing.get_type_hints(type(cfg))[head]
+    return dataclasses.replace(cfg, **{head: _coerce(tp, value, full)})
+
+
+def save_json(doc: dict, path: str | os.PathLike) -> None:
+    """Write atomically: a reader never sees half a file, a crash never loses the old one."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1, default=str))
+    os.replace(tmp, path)
+
+
+def load_json(path: str | os.PathLike) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: no such file") from e
+    except ValueError as e:
+        raise ConfigError(f"{path}: not valid JSON ({e})") from e

@@ -1,0 +1,85 @@
+"""A trained policy without the training code: NumPy only (no JAX, flax or MuJoCo).
+
+`export.npz` holds the observation normalizer, the actor's dense layers, the output kind
+(`gaussian`: the mean is the action latent, PPO; `squashed`: tanh of the first half, SAC), the
+DynSyn action map (group of each muscle and the weight amplitude at export) and a JSON `meta`
+string (config, sizes, code version). `NumpyPolicy(obs) -> action in [-1, 1]`, deterministic.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from mjxfoot.errors import MjxfootError
+
+FORMAT = "mjxfoot-policy-1"
+NORM_CLIP = 10.0  # mjxfoot.rl.normalize.RunningNorm's clip
+NORM_EPS = 1e-8
+
+
+class PolicyFormatError(MjxfootError, ValueError):
+    """Not a policy export, or one from an incompatible version."""
+
+
+def _swish(x):
+    return x / (1.0 + np.exp(-x))
+
+
+class NumpyPolicy:
+    def __init__(self, arrays: dict, meta: dict):
+        self.meta = meta
+        self.mean, self.var = arrays["norm_mean"], arrays["norm_var"]
+        n = int(arrays["layers"])
+        self.layers = [(arrays[f"kernel_{i}"], arrays[f"bias_{i}"]) for i in range(n)]
+        self.kind = str(arrays["kind"])
+        self.group_of = arrays["group_of"] if arrays["group_of"].size else None
+        self.groups = int(arrays["groups"])
+        self.amplitude = float(arrays["amplitude"])
+
+    @property
+    def obs_size(self) -> int:
+        return len(self.mean)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> NumpyPolicy:
+        path = Path(path)
+        if path.is_dir():
+            path = path / "policy.npz"
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile) as e:
+            raise PolicyFormatError(f"{path}: not a readable policy export ({e}); export one with "
+                                    "`mjxfoot export --run RUN_DIR`") from e
+        if str(arrays.get("format", "")) != FORMAT:
+            raise PolicyFormatError(f"{path}: format {arrays.get('format')!r}, expected {FORMAT!r}"
+                                    "; re-export it with this version of mjxfoot")
+        return cls(arrays, json.loads(str(arrays["meta"])))
+
+    def latent(self, obs: np.ndarray) -> np.ndarray:
+        x = np.clip((obs - self.mean) / np.sqrt(self.var + NORM_EPS), -NORM_CLIP, NORM_CLIP)
+        for kernel, bias in self.layers[:-1]:
+            x = _swish(x @ kernel + bias)
+        out = x @ self.layers[-1][0] + self.layers[-1][1]
+        if self.kind == "squashed":
+            return np.tanh(out[..., : out.shape[-1] // 2])
+        return out
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        if obs.shape[-1] != self.obs_size:
+            raise ValueError(f"policy expects observations of size {self.obs_size}, got "
+                             f"{obs.shape[-1]}")
+        z = self.latent(obs)
+        if self.group_of is None:
+            return np.clip(z, -1.0, 1.0)
+        g = self.groups
+        group = np.clip(z[..., :g], -1.0, 1.0)
+        weights = 1.0 + self.amplitude * np.tanh(z[..., g:])
+        u = np.clip(0.5 * (group[..., self.group_of] + 1.0) * weights, 0.0, 1.0)
+        return 2.0 * u - 1.0

@@ -1,0 +1,105 @@
+"""orbax checkpoints that resume a run exactly.
+
+A checkpoint holds the learner's whole state (params, optimizer states, normalizer, target
+networks, temperature, RNG key, iteration; SAC's replay buffer when `keep_replay`), the batched env
+state and the loop's counters, plus a JSON `meta` item (config, code and package versions, sizes,
+DynSyn grouping). orbax writes each step into a temporary folder and renames it when complete, so
+a run killed mid-save leaves the previous checkpoint intact.
+
+The env state keeps only what the next physics step reads (MuJoCo's integration state: qpos,
+qvel, act, qacc_warmstart, ctrl, time, applied forces...) plus observation, flags, metrics, info;
+the derived MJX fields are recomputed by `mjx.step` (its first act is `forward`), so a restored
+run takes bit-identical steps while a checkpoint of thousands of flex worlds stays megabytes
+instead of gigabytes (the dense constraint Jacobians are not saved).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+import orbax.checkpoint as ocp
+
+from mjxfoot.errors import MjxfootError
+
+DATA_FIELDS = ("qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "time", "eq_active",
+               "mocap_pos", "mocap_quat", "qfrc_applied", "xfrc_applied", "userdata")
+
+
+class CheckpointError(MjxfootError):
+    """A checkpoint that is missing, unreadable or does not fit the run."""
+
+
+def env_to_saved(env_state):
+    """orbax cannot store empty arrays (no mocap bodies, no history): those stay the template's."""
+    data = {f: getattr(env_state.data, f) for f in DATA_FIELDS
+            if getattr(env_state.data, f) is not None and getattr(env_state.data, f).size}
+    return env_state.replace(data=data)
+
+
+def env_from_saved(template, saved):
+    """The saved fields put into a freshly reset batch of the same worlds (`template`)."""
+    return saved.replace(data=template.data.replace(**saved.data))
+
+
+class Checkpointer:
+    def __init__(self, directory: str | os.PathLike, keep: int = 3):
+        self.directory = Path(directory).absolute()
+        options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True,
+                                               enable_async_checkpointing=False)
+        self.manager = ocp.CheckpointManager(self.directory, options=options)
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def save(self, step: int, learner_state, env_state, loop: dict, meta: dict) -> None:
+        tree = {"learner": learner_state, "env": env_to_saved(env_state), "loop": loop}
+        self.manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(tree),
+                                                        meta=ocp.args.JsonSave(meta)), force=True)
+        self.manager.wait_until_finished()
+
+    def meta(self, step: int | None = None) -> dict:
+        step = self._step(step)
+        try:
+            out = self.manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))
+        except Exception as e:  # orbax raises several types for a damaged folder
+            raise CheckpointError(f"{self.directory}/{step}: unreadable checkpoint metadata "
+                                  f"({type(e).__name__}: {e})") from e
+        return out["meta"]
+
+    def restore(self, template_learner, template_env, template_loop: dict,
+                step: int | None = None):
+        """(learner state, env state, loop counters, meta) shaped like the templates."""
+        step = self._step(step)
+        target = {"learner": template_learner, "env": env_to_saved(template_env),
+                  "loop": template_loop}
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+        try:
+            out = self.manager.restore(step, args=ocp.args.Composite(
+                state=ocp.args.StandardRestore(abstract), meta=ocp.args.JsonRestore()))
+        except Exception as e:
+            raise CheckpointError(
+                f"{self.directory}/{step}: does not fit this run's learner and env "
+                f"({type(e).__name__}: {str(e)[:300]}); resume with the config saved in the run "
+                "folder, or start a new --run-dir") from e
+        state = out["state"]
+        return (state["learner"], env_from_saved(template_env, state["env"]), state["loop"],
+                out["meta"])
+
+    def raw_learner(self, step: int | None = None) -> dict:
+        """The learner state as saved (nested dicts of arrays), for warm starts across configs."""
+        step = self._step(step)
+        try:
+            out = self.manager.restore(step, args=ocp.args.Composite(
+                state=ocp.args.StandardRestore()))
+        except Exception as e:
+            raise CheckpointError(f"{self.directory}/{step}: unreadable checkpoint ({e})") from e
+        return out["state"]["learner"]
+
+    def _step(self, step: int | None) -> int:
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise CheckpointError(f"{self.directory}: no checkpoint; train first or check the "
+                                  "path")
+        return step

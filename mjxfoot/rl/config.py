@@ -1,0 +1,86 @@
+"""The training run's typed config: env, learner, DynSyn, budget, checkpoints; presets."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from mjxfoot.envs.config import EnvConfig
+from mjxfoot.rl.dynsyn import DynSynConfig
+from mjxfoot.rl.ppo import PPOConfig
+from mjxfoot.rl.sac import SACConfig
+
+LEARNERS = ("ppo", "sac")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    env: EnvConfig = EnvConfig()
+    learner: str = "ppo"
+    """'ppo' or 'sac' (the paper's)."""
+    ppo: PPOConfig = PPOConfig()
+    sac: SACConfig = SACConfig()
+    dynsyn: DynSynConfig = DynSynConfig()
+    total_steps: int = 100_000_000
+    """Env control steps over all worlds (the run's budget; SAC's learning rate decays over it)."""
+    seed: int = 0
+    checkpoint_every_s: float = 300.0
+    keep_checkpoints: int = 3
+    keep_replay: bool = False
+    """Save SAC's replay buffer in checkpoints (exact resume; GBs at paper size). Without it a
+    resumed SAC run refills the buffer with the current policy before updating again."""
+    eval_every: int = 100
+    """Iterations between evaluations (0: only at the end)."""
+    eval_worlds: int = 64
+    """Worlds of each evaluation (0: no evaluation)."""
+    log_every: int = 1
+
+    @classmethod
+    def tiny(cls, **kw) -> TrainConfig:
+        """Minutes on a 2-core CPU: what tests and laptops run."""
+        base = {"env": EnvConfig.tiny(), "ppo": PPOConfig.tiny(), "sac": SACConfig.tiny(),
+                "dynsyn": DynSynConfig(ramp_steps=2_000), "total_steps": 16 * 16 * 8,
+                "checkpoint_every_s": 60.0, "keep_replay": True, "eval_every": 0,
+                "eval_worlds": 4}
+        return cls(**{**base, **kw})
+
+    @classmethod
+    def paper(cls, **kw) -> TrainConfig:
+        """The GPU run (one H100): the paper's networks for SAC, thousands of worlds for PPO."""
+        return cls(**kw)
+
+    @property
+    def learner_config(self):
+        if self.learner not in LEARNERS:
+            raise ValueError(f"learner {self.learner!r}: choose one of {LEARNERS}")
+        return getattr(self, self.learner)
+
+
+PRESETS = {"tiny": TrainConfig.tiny, "paper": TrainConfig.paper}
+
+
+def resolve(preset: str = "paper", variant: str | None = None, learner: str | None = None,
+            overrides: tuple[str, ...] = (), saved: dict | None = None,
+            resumable: tuple[str, ...] = ()) -> TrainConfig:
+    """The run's config: a preset (or, resuming, the run's saved config), then the stage's variant,
+    the learner and `key=value` overrides. A resumed run accepts only `resumable` overrides."""
+    from mjxfoot import config_io
+
+    if saved is not None:
+        cfg = config_io.from_dict(TrainConfig, saved, "config.json")
+        for o in overrides:
+            if o.split("=", 1)[0].strip() not in resumable:
+                raise config_io.ConfigError(
+                    f"--resume: override {o!r} would change the run; only {resumable} may "
+                    "change when resuming (start a new --run-dir for anything else)")
+    else:
+        if preset not in PRESETS:
+            raise config_io.ConfigError(f"preset {preset!r}: choose one of {sorted(PRESETS)}")
+        cfg = PRESETS[preset]()
+        if variant:
+            cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, variant=variant))
+        if learner:
+            cfg = dataclasses.replace(cfg, learner=learner)
+    for o in overrides:
+        cfg = config_io.override(cfg, o)
+    cfg.learner_config  # noqa: B018 (validates the learner name)
+    return cfg

@@ -1,0 +1,53 @@
+"""Deterministic evaluation episodes (no auto-reset, no learning): one jitted function."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from mjxfoot.envs.reference import lookup
+from mjxfoot.envs.wrappers import _finite
+
+
+def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None):
+    """A jitted (params, key) -> (metrics, per-joint RMSE in degrees [tracked joints]).
+
+    `policy_fn(params, obs [B, n]) -> action [B, nu]` acts deterministically. An episode ends at
+    its first fall or non-finite state; `steps` defaults to the env's episode length. Speeds and
+    joint errors are averaged over the steps before the fall."""
+    steps = steps or env.config.episode_steps
+    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
+
+    def tracking_error(state):
+        q = state.data.qpos[:, env.skel_q]
+        q_ref = jax.vmap(lambda info: lookup(env.ref, env._time(info))[0])(state.info)
+        return (q - q_ref)[:, env.tracked]
+
+    def run(params, key):
+        def one(carry, _):
+            s, alive, ret, length, sq, speed = carry
+            nxt = step(s, policy_fn(params, s.obs))
+            w = alive.astype(jnp.float32)
+            err = jnp.nan_to_num(tracking_error(nxt)) * w[:, None]
+            vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
+            alive = alive & ~nxt.terminated & jax.vmap(_finite)(nxt)
+            return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sq + err**2,
+                    speed + w * vel), None
+
+        z = jnp.zeros(worlds)
+        carry = (reset(jax.random.split(key, worlds)), jnp.ones(worlds, bool), z, z,
+                 jnp.zeros((worlds, len(env.tracked))), z)
+        (_, alive, ret, length, sq, speed), _ = jax.lax.scan(one, carry, None, length=steps)
+        n = jnp.maximum(jnp.sum(length), 1.0)
+        per_joint = jnp.rad2deg(jnp.sqrt(jnp.sum(sq, axis=0) / n))
+        metrics = {"eval/episode_return": jnp.mean(ret), "eval/episode_length": jnp.mean(length),
+                   "eval/fall_rate": 1.0 - jnp.mean(alive.astype(jnp.float32)),
+                   "eval/forward_speed": jnp.sum(speed) / n,
+                   "eval/joint_rmse_deg": jnp.mean(per_joint)}
+        return metrics, per_joint
+
+    return jax.jit(run)
+
+
+def tracked_joint_names(env) -> list[str]:
+    return [env.skeletal_names[i] for i in list(env.tracked)]

@@ -1,0 +1,38 @@
+"""Write the framework-free policy export (`mjxfoot.policy`) from a learner's state."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from mjxfoot.policy import FORMAT
+
+
+def dense_layers(actor_params: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The actor MLP's (kernel, bias) pairs in order (flax names Dense_0, Dense_1, ...)."""
+    mlp = actor_params["params"]["MLP_0"]
+    names = sorted(mlp, key=lambda n: int(n.split("_")[1]))
+    return [(np.asarray(mlp[n]["kernel"]), np.asarray(mlp[n]["bias"])) for n in names]
+
+
+def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
+    """Normalizer + actor + action map of `ts` into `path` (.npz), written atomically."""
+    layers = dense_layers(ts.actor)
+    amap = learner.action_map
+    arrays = {"format": np.array(FORMAT), "meta": np.array(json.dumps(meta, default=str)),
+              "norm_mean": np.asarray(ts.norm.mean, np.float32),
+              "norm_var": np.asarray(ts.norm.var, np.float32), "layers": np.array(len(layers)),
+              "kind": np.array("squashed" if learner.name == "sac" else "gaussian"),
+              "group_of": np.asarray([] if amap.group_of is None else amap.group_of, np.int32),
+              "groups": np.array(amap.groups),
+              "amplitude": np.array(float(learner.amplitude(ts)), np.float32)}
+    for i, (k, b) in enumerate(layers):
+        arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = k.astype(np.float32), b.astype(np.float32)
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+    return path

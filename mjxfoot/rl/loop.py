@@ -1,0 +1,357 @@
+"""The one host loop: build, compile (timed apart), iterate, log, evaluate, checkpoint, export.
+
+Everything that touches the simulation or the networks is inside the learner's jitted iteration;
+this loop only moves scalars to the host. A run folder holds `config.json`, `meta.json`,
+`dynsyn.json`, `metrics.jsonl`, `tensorboard/`, `checkpoints/` and `policy.npz`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxfoot import config_io
+from mjxfoot.envs import wrappers
+from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.errors import MjxfootError
+from mjxfoot.rl import dynsyn
+from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
+from mjxfoot.rl.config import TrainConfig
+from mjxfoot.rl.evaluate import make_evaluator
+from mjxfoot.rl.export import export_policy
+from mjxfoot.rl.logger import MetricsLogger
+from mjxfoot.rl.ppo import PPO
+from mjxfoot.rl.sac import SAC
+
+REPO = Path(__file__).resolve().parents[2]
+# What a resumed run may change; anything else would make it a different run.
+RESUMABLE_OVERRIDES = ("total_steps", "checkpoint_every_s", "keep_checkpoints", "eval_every",
+                       "eval_worlds", "log_every")
+
+
+def code_version() -> str:
+    try:
+        out = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
+                             capture_output=True, text=True, timeout=10)
+        if out.returncode == 0:
+            return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from mjxfoot import __version__
+
+    return __version__
+
+
+def package_versions() -> dict:
+    import flax
+    import mujoco
+    import optax
+    import orbax.checkpoint
+
+    from mjxfoot.mjx_import import mjx
+
+    return {"jax": jax.__version__, "mujoco": mujoco.__version__,
+            "mujoco_mjx": getattr(mjx, "__version__", mujoco.__version__),
+            "flax": flax.__version__, "optax": optax.__version__,
+            "orbax_checkpoint": orbax.checkpoint.__version__,
+            "device": jax.devices()[0].device_kind, "backend": jax.default_backend()}
+
+
+def make_learner(cfg: TrainConfig, obs_size: int, action_size: int, action_map):
+    lc = cfg.learner_config
+    cls = {"ppo": PPO, "sac": SAC}[cfg.learner]
+    total_iterations = max(1, math.ceil(cfg.total_steps / (lc.worlds * lc.unroll)))
+    return cls(lc, obs_size, action_size, action_map, total_iterations), total_iterations
+
+
+@dataclasses.dataclass
+class Run:
+    """What a training run is made of, assembled once by `prepare`."""
+
+    cfg: TrainConfig
+    run_dir: Path
+    env: ImitationEnv
+    learner: object
+    total_iterations: int
+    grouping: dynsyn.Grouping | None
+    checkpointer: Checkpointer
+    ts: object = None
+    env_state: object = None
+    env_steps: int = 0
+    wall_s: float = 0.0
+    init_env_steps: int = 0
+
+    def meta(self) -> dict:
+        return {"config": config_io.to_dict(self.cfg), "learner": self.learner.name,
+                "variant": self.cfg.env.variant, "obs_size": self.env.obs_size,
+                "action_size": self.env.action_size, "latent_size": self.learner.latent_size,
+                "env_steps": self.env_steps, "init_env_steps": self.init_env_steps,
+                "code_version": code_version(), "versions": package_versions(),
+                "dynsyn_group_of": None if self.grouping is None
+                else self.grouping.group_of.tolist()}
+
+
+def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
+            model_dir=None) -> Run:
+    """Build env and learner, then start fresh, warm-start from `init_from`, or resume."""
+    run_dir = Path(run_dir)
+    ckpt_dir = run_dir / "checkpoints"
+    has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
+    if has_ckpt and not resume:
+        raise MjxfootError(f"{run_dir} already holds checkpoints: pass --resume to continue "
+                           "that run, or choose a new --run-dir (nothing was overwritten)")
+    if resume and not has_ckpt:
+        raise CheckpointError(f"--resume: {ckpt_dir} has no checkpoint to resume from")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    init_meta = _init_meta(init_from) if init_from else None
+    env = ImitationEnv(cfg.env, model_dir=model_dir)
+    grouping = _grouping(cfg, env, run_dir, init_from)
+    init_steps = int(init_meta["env_steps"]) if init_meta else 0
+    action_map = _action_map(cfg, grouping, init_steps)
+    learner, total = make_learner(cfg, env.obs_size, env.action_size, action_map)
+    run = Run(cfg, run_dir, env, learner, total, grouping,
+              Checkpointer(ckpt_dir, cfg.keep_checkpoints), init_env_steps=init_steps)
+    key_learner, key_env = jax.random.split(jax.random.PRNGKey(cfg.seed))
+    run.ts = learner.init(key_learner)
+    worlds = cfg.learner_config.worlds
+    # jitted: eager MJX dispatch op by op takes minutes; compiled it is seconds (and cached)
+    run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
+    if resume:
+        _restore(run)
+    elif init_from:
+        run.ts = _warm_start(run, Path(init_from), init_meta)
+    config_io.save_json(config_io.to_dict(cfg), run_dir / "config.json")
+    return run
+
+
+def _init_meta(init_from) -> dict:
+    ckpt = Checkpointer(Path(init_from) / "checkpoints")
+    return ckpt.meta()
+
+
+def _grouping(cfg, env, run_dir: Path, init_from) -> dynsyn.Grouping | None:
+    """DynSyn groups: the stage-1 run's (a warm start keeps them), else the variant's."""
+    if not cfg.dynsyn.enabled:
+        return None
+    path = run_dir / "dynsyn.json"
+    if path.exists():
+        return dynsyn.Grouping.load(path)
+    source = Path(init_from) / "dynsyn.json" if init_from else None
+    if source is not None and source.exists():
+        grouping = dynsyn.Grouping.load(source)
+    else:
+        grouping = dynsyn.grouping_for(env.built, cfg.dynsyn)
+    grouping.save(path)
+    return grouping
+
+
+def _action_map(cfg, grouping, init_steps: int):
+    if grouping is None:
+        return dynsyn.ActionMap.identity()
+    # a warm start continues the stage-1 weight schedule instead of closing the weights again
+    schedule = dataclasses.replace(cfg.dynsyn,
+                                   ramp_start_steps=cfg.dynsyn.ramp_start_steps - init_steps)
+    return dynsyn.ActionMap.dynsyn(grouping, schedule)
+
+
+def _loop_template():
+    return {"env_steps": np.zeros((), np.int64), "wall_s": np.zeros((), np.float64)}
+
+
+def _saved_learner(run: Run, ts):
+    if run.learner.name == "sac" and not run.cfg.keep_replay:
+        return ts.replace(replay=None)
+    return ts
+
+
+def _restore(run: Run) -> None:
+    meta = run.checkpointer.meta()
+    for key in ("learner", "obs_size", "latent_size", "variant"):
+        if meta.get(key) != run.meta()[key]:
+            raise CheckpointError(
+                f"{run.checkpointer.directory}: checkpoint has {key}={meta.get(key)!r}, this run "
+                f"{run.meta()[key]!r}; resume with the run's own config.json")
+    fresh_replay = getattr(run.ts, "replay", None)
+    template = _saved_learner(run, run.ts)
+    ts, env_state, loop, meta = run.checkpointer.restore(template, run.env_state,
+                                                         _loop_template())
+    if run.learner.name == "sac" and not run.cfg.keep_replay:
+        ts = ts.replace(replay=fresh_replay)
+    run.ts, run.env_state = ts, env_state
+    run.env_steps, run.wall_s = int(loop["env_steps"]), float(loop["wall_s"])
+    run.init_env_steps = int(meta.get("init_env_steps", 0))
+
+
+def _warm_start(run: Run, init_from: Path, init_meta: dict):
+    """Stage 2: networks and normalizer from stage 1; fresh optimizer, counters and buffer."""
+    for key in ("learner", "obs_size", "latent_size"):
+        if init_meta.get(key) != run.meta()[key]:
+            raise CheckpointError(
+                f"--init-from {init_from}: stage-1 run has {key}={init_meta.get(key)!r}, this run "
+                f"{run.meta()[key]!r}; use the same learner and DynSyn settings in both stages")
+    raw = Checkpointer(init_from / "checkpoints").raw_learner()
+    ts = run.ts
+    try:
+        norm = ts.norm.replace(**{k: jnp.asarray(raw["norm"][k]) for k in ("mean", "var",
+                                                                           "count")})
+        keep = {"norm": norm, "actor": _like(ts.actor, raw["actor"])}
+        if run.learner.name == "ppo":
+            keep["critic"] = _like(ts.critic, raw["critic"])
+        else:
+            keep.update(q=_like(ts.q, raw["q"]), q_target=_like(ts.q_target, raw["q_target"]),
+                        log_alpha=jnp.asarray(raw["log_alpha"]))
+    except (KeyError, ValueError, TypeError) as e:
+        raise CheckpointError(f"--init-from {init_from}: networks do not fit this run's "
+                              f"({e}); use the same network sizes in both stages") from e
+    return ts.replace(**keep)
+
+
+def _like(template, raw):
+    """`raw` (orbax's dicts and lists) arranged as `template`, with a shape check per leaf."""
+    leaves, treedef = jax.tree.flatten(template)
+    raw_leaves = jax.tree.leaves(_as_tuples(raw))
+    if len(raw_leaves) != len(leaves):
+        raise ValueError(f"{len(raw_leaves)} arrays saved, {len(leaves)} expected")
+    for a, b in zip(leaves, raw_leaves, strict=True):
+        if np.shape(a) != np.shape(b):
+            raise ValueError(f"shape {np.shape(b)} saved, {np.shape(a)} expected")
+    return jax.tree.unflatten(treedef, [jnp.asarray(b) for b in raw_leaves])
+
+
+def _as_tuples(raw):
+    if isinstance(raw, dict) and raw and all(k.isdigit() for k in raw):
+        return tuple(_as_tuples(raw[k]) for k in sorted(raw, key=int))
+    if isinstance(raw, dict):
+        return {k: _as_tuples(v) for k, v in raw.items()}
+    if isinstance(raw, list):
+        return tuple(_as_tuples(v) for v in raw)
+    return raw
+
+
+def save(run: Run) -> None:
+    step = int(run.ts.iteration)
+    loop = {"env_steps": np.asarray(run.env_steps, np.int64),
+            "wall_s": np.asarray(run.wall_s, np.float64)}
+    meta = run.meta()
+    run.checkpointer.save(step, _saved_learner(run, run.ts), run.env_state, loop, meta)
+    export_policy(run.run_dir / "policy.npz", run.learner, run.ts, meta)
+    config_io.save_json(meta, run.run_dir / "meta.json")
+
+
+_COMPILED: dict = {}  # in-process reuse: a resumed or repeated run (notebook, test) compiles once
+
+
+def compile_fn(fn, *args, key=None):
+    """AOT-compile (the persistent cache applies) and return (compiled, seconds)."""
+    if key is not None and key in _COMPILED:
+        return _COMPILED[key], 0.0
+    t = time.perf_counter()
+    compiled = fn.lower(*args).compile()
+    if key is not None:
+        _COMPILED[key] = compiled
+    return compiled, time.perf_counter() - t
+
+
+def _compile_key(run: Run, what: str) -> str:
+    """Everything the compiled function depends on (config, DynSyn map, schedule offset)."""
+    doc = {k: v for k, v in config_io.to_dict(run.cfg).items()
+           if k not in RESUMABLE_OVERRIDES or k == "total_steps"}
+    return json.dumps([what, doc, run.init_env_steps, run.meta()["dynsyn_group_of"]],
+                      sort_keys=True)
+
+
+def _policy_fn(learner):
+    return lambda ts, obs: learner.policy(ts, obs, None, deterministic=True)
+
+
+def train(run: Run, max_iterations: int | None = None, progress: bool = True,
+          logger: MetricsLogger | None = None) -> dict:
+    """Iterate until the budget (or `max_iterations` more) is spent; returns the last metrics."""
+    cfg, learner = run.cfg, run.learner
+    logger = logger or MetricsLogger(run.run_dir)
+    env_step = wrappers.batch_step(run.env)
+    iteration, compile_s = compile_fn(learner.make_iteration(env_step), run.ts, run.env_state,
+                                      key=_compile_key(run, "iteration"))
+    perf = {"perf/compile_s": compile_s}
+    _fill_replay(run, env_step, perf)
+    evaluator = None
+    if cfg.eval_worlds > 0:
+        evaluator, perf["perf/eval_compile_s"] = compile_fn(
+            make_evaluator(run.env, _policy_fn(learner), cfg.eval_worlds), run.ts,
+            jax.random.PRNGKey(0), key=_compile_key(run, f"eval{cfg.eval_worlds}"))
+    logger.log(run.env_steps, perf, echo=True)
+    start_it = int(run.ts.iteration)
+    end_it = run.total_iterations if max_iterations is None else min(
+        run.total_iterations, start_it + max_iterations)
+    bar = _progress(progress, run, end_it)
+    metrics, last_save = {}, time.perf_counter()
+    for it in range(start_it, end_it):
+        t = time.perf_counter()
+        run.ts, run.env_state, m = iteration(run.ts, run.env_state)
+        m = jax.device_get(m)
+        dt = time.perf_counter() - t
+        run.wall_s += dt
+        run.env_steps += learner.steps_per_iteration
+        metrics = {**{k: float(v) for k, v in m.items()},
+                   **_reward_terms(run.env_state), "perf/steps_per_s":
+                   learner.steps_per_iteration / dt}
+        last = it + 1 == end_it
+        if evaluator is not None and (last or (cfg.eval_every and (it + 1) % cfg.eval_every == 0)):
+            ev, _ = evaluator(run.ts, jax.random.PRNGKey(cfg.seed + it))
+            metrics.update({k: float(v) for k, v in ev.items()})
+        if (it + 1) % cfg.log_every == 0 or last:
+            logger.log(run.env_steps, metrics)
+        if bar is not None:
+            bar.update(learner.steps_per_iteration)
+            bar.set_postfix({"steps/s": f"{metrics['perf/steps_per_s']:.3g}",
+                             "reward": f"{metrics['train/reward_per_step']:.4g}"}, refresh=False)
+        if last or time.perf_counter() - last_save > cfg.checkpoint_every_s:
+            save(run)
+            last_save = time.perf_counter()
+    if bar is not None:
+        bar.close()
+    if start_it == end_it:
+        save(run)
+    return metrics
+
+
+def _fill_replay(run: Run, env_step, perf: dict) -> None:
+    """SAC: random-action prefill before learning, or a policy refill after a resume that did
+    not keep the buffer. PPO has nothing to fill."""
+    learner = run.learner
+    if learner.name != "sac":
+        return
+    need = learner.prefill_iterations - int(run.ts.replay.size) // learner.steps_per_iteration
+    if need <= 0:
+        return
+    random = int(run.ts.iteration) == 0
+    prefill, perf["perf/prefill_compile_s"] = compile_fn(
+        learner.make_prefill(env_step, random=random), run.ts, run.env_state,
+        key=_compile_key(run, f"prefill{random}"))
+    for _ in range(need):
+        run.ts, run.env_state = prefill(run.ts, run.env_state)
+
+
+def _reward_terms(env_state) -> dict:
+    """Mean of each reward term over the worlds at the iteration's last step."""
+    return {k: float(np.mean(v)) for k, v in jax.device_get(env_state.metrics).items()}
+
+
+def _progress(enabled: bool, run: Run, end_it: int):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    spi = run.learner.steps_per_iteration
+    return tqdm(total=end_it * spi, initial=int(run.ts.iteration) * spi, unit="step",
+                unit_scale=True, desc=f"{run.learner.name} {run.cfg.env.variant}",
+                disable=os.environ.get("MJXFOOT_NO_PROGRESS") == "1")

@@ -1,0 +1,142 @@
+"""The training loop on the real env (tiny, CPU): exact resume after a kill, run folder, warm
+start, bad input, and the framework-free policy export. Compiled once per learner (the loop reuses
+compiled functions in-process)."""
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from mjxfoot import config_io
+from mjxfoot.errors import MjxfootError
+from mjxfoot.policy import NumpyPolicy, PolicyFormatError
+from mjxfoot.rl import loop
+from mjxfoot.rl.checkpoint import CheckpointError
+from mjxfoot.rl.config import TrainConfig, resolve
+from mjxfoot.rl.ppo import PPOConfig
+from mjxfoot.rl.sac import SACConfig
+
+PPO_TINY = PPOConfig.tiny(worlds=4, unroll=4, epochs=1, minibatches=2)
+SAC_TINY = SACConfig.tiny(worlds=4, unroll=2, batch_size=16, learning_starts=16,
+                          buffer_size=256)
+
+
+def _cfg(learner: str) -> TrainConfig:
+    return TrainConfig.tiny(learner=learner, ppo=PPO_TINY, sac=SAC_TINY, eval_worlds=0,
+                            total_steps=10_000)
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(x, y) for x, y in
+               zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+
+
+def _killed_and_resumed(cfg, tmp, model_dir, first: int):
+    """Uninterrupted `first + 1` iterations vs `first`, a fresh process-like restart, then 1."""
+    whole = loop.prepare(cfg, tmp / "whole", model_dir=model_dir)
+    loop.train(whole, max_iterations=first + 1, progress=False)
+    part = loop.prepare(cfg, tmp / "part", model_dir=model_dir)
+    loop.train(part, max_iterations=first, progress=False)
+    del part  # the "killed" run: only its folder remains
+    resumed = loop.prepare(cfg, tmp / "part", resume=True, model_dir=model_dir)
+    assert int(resumed.ts.iteration) == first
+    loop.train(resumed, max_iterations=1, progress=False)
+    return whole, resumed
+
+
+@pytest.fixture(scope="module")
+def ppo_runs(model_dir, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("ppo")
+    whole, resumed = _killed_and_resumed(_cfg("ppo"), tmp, model_dir, first=1)
+    return tmp, whole, resumed
+
+
+def test_ppo_resume_gives_the_same_next_update(ppo_runs):
+    _, whole, resumed = ppo_runs
+    assert _same(whole.ts, resumed.ts)  # params, optimizer, normalizer, RNG, iteration
+    assert _same(whole.env_state.obs, resumed.env_state.obs)
+    np.testing.assert_array_equal(whole.env_state.data.qpos, resumed.env_state.data.qpos)
+    assert whole.env_steps == resumed.env_steps == 2 * 16
+
+
+def test_run_folder_holds_config_meta_logs_and_policy(ppo_runs):
+    tmp, whole, _ = ppo_runs
+    run_dir = tmp / "whole"
+    cfg = config_io.from_dict(TrainConfig, config_io.load_json(run_dir / "config.json"))
+    assert cfg == whole.cfg
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert meta["learner"] == "ppo" and meta["obs_size"] == whole.env.obs_size
+    assert meta["code_version"] and meta["versions"]["mujoco"] == "3.17.0"
+    assert len(meta["dynsyn_group_of"]) == 100
+    lines = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert lines[0]["perf/compile_s"] >= 0
+    assert {"reward/joint_pos", "train/policy_loss", "perf/steps_per_s"} <= set(lines[-1])
+    assert any((run_dir / "tensorboard").iterdir())
+    assert (run_dir / "dynsyn.json").exists()
+
+
+def test_policy_export_matches_the_jax_policy(ppo_runs):
+    tmp, whole, _ = ppo_runs
+    policy = NumpyPolicy.load(tmp / "whole")
+    obs = np.random.default_rng(0).normal(0, 2, (8, whole.env.obs_size)).astype(np.float32)
+    ts = whole.ts.replace(norm=whole.ts.norm)  # the exported normalizer is the state's
+    jax_action = whole.learner.policy(ts, obs, None, deterministic=True)
+    assert np.max(np.abs(policy(obs) - np.asarray(jax_action))) < 1e-5
+    assert policy.group_of is not None and policy.groups == 20
+
+
+def test_bad_policy_file_is_named(tmp_path):
+    bad = tmp_path / "policy.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(PolicyFormatError, match="policy.npz"):
+        NumpyPolicy.load(bad)
+
+
+def test_existing_run_is_never_overwritten_and_mismatch_is_refused(ppo_runs, model_dir):
+    tmp, _, _ = ppo_runs
+    with pytest.raises(MjxfootError, match="--resume"):
+        loop.prepare(_cfg("ppo"), tmp / "whole", model_dir=model_dir)
+    other = dataclasses.replace(_cfg("ppo"), dynsyn=dataclasses.replace(
+        _cfg("ppo").dynsyn, enabled=False))
+    with pytest.raises(CheckpointError, match="latent_size"):
+        loop.prepare(other, tmp / "whole", resume=True, model_dir=model_dir)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        loop.prepare(_cfg("ppo"), tmp / "empty", resume=True, model_dir=model_dir)
+
+
+def test_warm_start_carries_networks_and_schedule(ppo_runs, model_dir):
+    tmp, whole, _ = ppo_runs
+    stage2 = loop.prepare(_cfg("ppo"), tmp / "stage2", init_from=tmp / "whole",
+                          model_dir=model_dir)
+    assert _same(stage2.ts.actor, whole.ts.actor) and _same(stage2.ts.critic, whole.ts.critic)
+    assert _same(stage2.ts.norm, whole.ts.norm)
+    assert int(stage2.ts.iteration) == 0
+    # DynSyn weights stay as open as stage 1 left them
+    assert float(stage2.learner.amplitude(stage2.ts)) == pytest.approx(
+        float(whole.learner.amplitude(whole.ts)))
+    assert (tmp / "stage2" / "dynsyn.json").read_text() == (
+        tmp / "whole" / "dynsyn.json").read_text()
+
+
+def test_sac_resume_gives_the_same_next_update(model_dir, tmp_path):
+    whole, resumed = _killed_and_resumed(_cfg("sac"), tmp_path, model_dir, first=1)
+    assert _same(whole.ts, resumed.ts)  # including the replay buffer and target networks
+    np.testing.assert_array_equal(whole.env_state.data.qpos, resumed.env_state.data.qpos)
+
+
+def test_config_overrides_and_errors():
+    cfg = resolve("tiny", "flex", "sac", ("sac.batch_size=32", "ppo.actor_hidden=8,8",
+                                          "dynsyn.enabled=false"))
+    assert cfg.env.variant == "flex" and cfg.learner == "sac" and cfg.sac.batch_size == 32
+    assert cfg.ppo.actor_hidden == (8, 8) and cfg.dynsyn.enabled is False
+    with pytest.raises(config_io.ConfigError, match="no field 'bogus'"):
+        resolve("tiny", overrides=("ppo.bogus=1",))
+    with pytest.raises(config_io.ConfigError, match="not a valid int"):
+        resolve("tiny", overrides=("ppo.worlds=many",))
+    saved = config_io.to_dict(cfg)
+    assert resolve(saved=saved, overrides=("total_steps=5",),
+                   resumable=loop.RESUMABLE_OVERRIDES).total_steps == 5
+    with pytest.raises(config_io.ConfigError, match="would change the run"):
+        resolve(saved=saved, overrides=("sac.batch_size=8",), resumable=("total_steps",))
