@@ -1,10 +1,17 @@
-# mjxfoot: `make setup`, then `make test` / `make validate` / `make bench`.
+# mjxfoot: `make setup`, then `make train-rigid` / `make train-flex` / `make test` / `make bench`.
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 export MJXFOOT_JAX_CACHE ?= $(CURDIR)/.jax_cache
 
-.PHONY: setup test validate bench foot-mesh lint
+# Training: PRESET auto = paper on a GPU, tiny on a CPU; LEARNER ppo | sac; ARGS passes more flags
+# (e.g. ARGS="--resume" to continue a killed run, ARGS="--set ppo.worlds=2048").
+PRESET ?= auto
+LEARNER ?= ppo
+RUNS ?= runs
+ARGS ?=
+
+.PHONY: setup test validate bench foot-mesh lint train-rigid train-flex train-flex-scratch
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -20,6 +27,18 @@ validate:
 
 bench:
 	$(BIN)/mjxfoot bench --out out/bench.json
+
+train-rigid:
+	$(BIN)/mjxfoot train --stage rigid --preset $(PRESET) --learner $(LEARNER) \
+		--run-dir $(RUNS)/rigid $(ARGS)
+
+train-flex:
+	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
+		--run-dir $(RUNS)/flex --init-from $(RUNS)/rigid $(ARGS)
+
+train-flex-scratch:
+	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
+		--run-dir $(RUNS)/flex-scratch $(ARGS)
 
 foot-mesh:
 	$(BIN)/mjxfoot foot-mesh --out-dir models

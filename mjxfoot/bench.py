@@ -129,3 +129,43 @@ def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int =
             "control_steps_per_s": worlds * steps / elapsed, "compile_s": max(first - elapsed, 0),
             "run_s": elapsed, "nonfinite_resets_last_step": resets,
             "peak_memory_bytes": gpu_memory_bytes()}
+
+
+def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: int = 3,
+                           preset: str = "paper", seed: int = 0) -> dict:
+    """End-to-end training throughput (simulation + learning): env control steps per second of
+    the jitted training iteration, compile timed apart."""
+    import dataclasses
+
+    from mjxfoot.envs import wrappers
+    from mjxfoot.rl import dynsyn, loop
+    from mjxfoot.rl.config import PRESETS
+
+    cfg = PRESETS[preset]()
+    cfg = dataclasses.replace(cfg, learner=learner,
+                              env=dataclasses.replace(cfg.env, variant=variant),
+                              **{learner: dataclasses.replace(getattr(cfg, learner),
+                                                              worlds=worlds)})
+    from mjxfoot.envs.imitation import ImitationEnv
+
+    env = ImitationEnv(cfg.env)
+    amap = dynsyn.ActionMap.dynsyn(dynsyn.grouping_for(env.built, cfg.dynsyn), cfg.dynsyn)
+    agent, _ = loop.make_learner(cfg, env.obs_size, env.action_size, amap)
+    ts = agent.init(jax.random.PRNGKey(seed))
+    states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
+    step = wrappers.batch_step(env)
+    if learner == "sac":  # the buffer must hold a batch before updates mean anything
+        ts, states = agent.make_prefill(step)(ts, states)
+    iteration, compile_s = loop.compile_fn(agent.make_iteration(step), ts, states)
+    ts, states, m = iteration(ts, states)  # warm-up
+    jax.block_until_ready(m)
+    t = time.perf_counter()
+    for _ in range(iterations):
+        ts, states, m = iteration(ts, states)
+    jax.block_until_ready(m)
+    elapsed = time.perf_counter() - t
+    spi = agent.steps_per_iteration
+    return {"variant": variant, "learner": learner, "worlds": worlds, "preset": preset,
+            "steps_per_iteration": spi, "iterations": iterations,
+            "train_steps_per_s": spi * iterations / elapsed, "compile_s": compile_s,
+            "run_s": elapsed, "peak_memory_bytes": gpu_memory_bytes()}

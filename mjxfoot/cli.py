@@ -75,6 +75,17 @@ def cmd_bench(args) -> dict:
     setup_jax()
     worlds = tuple(int(w) for w in args.worlds.split(","))
     save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
+    if args.train:
+        from mjxfoot.bench import train_steps_per_second
+
+        rows = []
+        for learner in args.learners.split(","):
+            for variant in args.variants.split(","):
+                for n in worlds:
+                    rows.append(train_steps_per_second(variant, learner, n, args.steps,
+                                                       args.preset))
+                    save({"train": rows})
+        return {"train": rows}
     if args.env:
         from mjxfoot.bench import env_steps_per_second
 
@@ -127,6 +138,12 @@ def cmd_train(args) -> dict:
     from mjxfoot.rl.config import resolve
 
     setup_jax()
+    if args.preset == "auto":
+        import jax
+
+        args.preset = "paper" if jax.default_backend() == "gpu" else "tiny"
+        print(f"mjxfoot train: preset {args.preset} ({jax.default_backend()} backend)",
+              file=sys.stderr)
     run_dir = Path(args.run_dir or f"runs/{args.stage}-{args.learner or 'ppo'}-{args.preset}")
     saved = config_io.load_json(run_dir / "config.json") if args.resume else None
     cfg = resolve(args.preset, args.stage, args.learner, tuple(args.set), saved,
@@ -179,11 +196,18 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--variants", default="rigid,flex")
     s.add_argument("--env", action="store_true",
                    help="time the batched imitation env (control steps/s) instead of physics")
+    s.add_argument("--train", action="store_true",
+                   help="time training iterations end to end (control steps/s; --steps = "
+                        "iterations)")
+    s.add_argument("--learners", default="ppo,sac")
+    s.add_argument("--preset", choices=("tiny", "paper"), default="paper",
+                   help="--train: the learner preset whose networks and batch are timed")
     s.set_defaults(fn=cmd_bench)
     s = sub.add_parser("train", help="train a walking policy (stage 1 rigid, stage 2 flex)")
     s.add_argument("--stage", choices=("rigid", "flex"), default=None,
                    help="the model variant (default: the preset's, rigid)")
-    s.add_argument("--preset", choices=("tiny", "paper"), default="paper")
+    s.add_argument("--preset", choices=("auto", "tiny", "paper"), default="auto",
+                   help="auto: paper on a GPU, tiny on a CPU")
     s.add_argument("--learner", choices=("ppo", "sac"), default=None)
     s.add_argument("--run-dir", default=None, help="default runs/<stage>-<learner>-<preset>")
     s.add_argument("--resume", action="store_true", help="continue the run in --run-dir")

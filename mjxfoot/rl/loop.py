@@ -112,10 +112,14 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     if resume and not has_ckpt:
         raise CheckpointError(f"--resume: {ckpt_dir} has no checkpoint to resume from")
     run_dir.mkdir(parents=True, exist_ok=True)
-    init_meta = _init_meta(init_from) if init_from else None
+    if resume:  # the run's own record decides; --init-from only matters when a run starts
+        init_from, init_meta = None, None
+        init_steps = int(Checkpointer(ckpt_dir).meta().get("init_env_steps", 0))
+    else:
+        init_meta = _init_meta(init_from) if init_from else None
+        init_steps = int(init_meta["env_steps"]) if init_meta else 0
     env = ImitationEnv(cfg.env, model_dir=model_dir)
     grouping = _grouping(cfg, env, run_dir, init_from)
-    init_steps = int(init_meta["env_steps"]) if init_meta else 0
     action_map = _action_map(cfg, grouping, init_steps)
     learner, total = make_learner(cfg, env.obs_size, env.action_size, action_map)
     run = Run(cfg, run_dir, env, learner, total, grouping,
@@ -182,13 +186,12 @@ def _restore(run: Run) -> None:
                 f"{run.meta()[key]!r}; resume with the run's own config.json")
     fresh_replay = getattr(run.ts, "replay", None)
     template = _saved_learner(run, run.ts)
-    ts, env_state, loop, meta = run.checkpointer.restore(template, run.env_state,
+    ts, env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
                                                          _loop_template())
     if run.learner.name == "sac" and not run.cfg.keep_replay:
         ts = ts.replace(replay=fresh_replay)
     run.ts, run.env_state = ts, env_state
     run.env_steps, run.wall_s = int(loop["env_steps"]), float(loop["wall_s"])
-    run.init_env_steps = int(meta.get("init_env_steps", 0))
 
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
