@@ -11,7 +11,7 @@ LEARNER ?= ppo
 RUNS ?= runs
 ARGS ?=
 
-.PHONY: setup test validate bench foot-mesh lint train-rigid train-flex train-flex-scratch
+.PHONY: setup test validate bench foot-mesh lint doctor train-rigid train-flex train-flex-scratch
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -39,6 +39,9 @@ train-flex:
 train-flex-scratch:
 	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
 		--run-dir $(RUNS)/flex-scratch $(ARGS)
+
+doctor:
+	$(BIN)/mjxfoot doctor --out out/doctor.json
 
 foot-mesh:
 	$(BIN)/mjxfoot foot-mesh --out-dir models

@@ -156,6 +156,23 @@ def cmd_train(args) -> dict:
             "policy": str(run_dir / "policy.npz"), "last": metrics}
 
 
+def cmd_eval(args) -> dict:
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.policy import NumpyPolicy
+    from mjxfoot.rl.evaluate import evaluate_policy
+
+    setup_jax()
+    policy = NumpyPolicy.load(args.policy)
+    return {"policy": str(args.policy), **evaluate_policy(policy, args.variant, args.worlds,
+                                                          args.steps, args.seed, args.model_dir)}
+
+
+def cmd_doctor(args) -> dict:
+    from mjxfoot.doctor import run
+
+    return run(args.model_dir)
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -220,6 +237,18 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_train)
+    s = sub.add_parser("eval", help="evaluate a policy export: falls, RMSE per joint, speed")
+    s.add_argument("--policy", required=True, help="policy.npz or a run folder")
+    s.add_argument("--variant", choices=("rigid", "flex"), default=None,
+                   help="default: the variant the policy was trained on")
+    s.add_argument("--worlds", type=int, default=64)
+    s.add_argument("--steps", type=int, default=None, help="default: the episode length")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_eval)
+    s = sub.add_parser("doctor", help="check the installation: backend, versions, cache, model")
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_doctor)
     for s in sub.choices.values():
         s.add_argument("--out", default=None, help="also write the JSON result to this file")
     return p
@@ -233,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mjxfoot: error: {err}", file=sys.stderr)
         return 2
     _write(result, getattr(args, "out", None))
+    if result.get("all_ok") is False:
+        print("mjxfoot: doctor: some checks failed (see FAIL lines)", file=sys.stderr)
+        return 1
     if result.get("all_pass") is False:
         print("mjxfoot: validate-flex: some targets missed (see 'pass')", file=sys.stderr)
         return 1

@@ -26,10 +26,6 @@ class PolicyFormatError(MjxfootError, ValueError):
     """Not a policy export, or one from an incompatible version."""
 
 
-def _swish(x):
-    return x / (1.0 + np.exp(-x))
-
-
 class NumpyPolicy:
     def __init__(self, arrays: dict, meta: dict):
         self.meta = meta
@@ -61,25 +57,31 @@ class NumpyPolicy:
                                     "; re-export it with this version of mjxfoot")
         return cls(arrays, json.loads(str(arrays["meta"])))
 
-    def latent(self, obs: np.ndarray) -> np.ndarray:
-        x = np.clip((obs - self.mean) / np.sqrt(self.var + NORM_EPS), -NORM_CLIP, NORM_CLIP)
+    def latent(self, obs, xp=np):
+        """The actor's deterministic latent; `xp` is numpy or jax.numpy (same arithmetic)."""
+        x = xp.clip((obs - self.mean) / xp.sqrt(self.var + NORM_EPS), -NORM_CLIP, NORM_CLIP)
         for kernel, bias in self.layers[:-1]:
-            x = _swish(x @ kernel + bias)
+            x = x @ kernel + bias
+            x = x / (1.0 + xp.exp(-x))  # swish
         out = x @ self.layers[-1][0] + self.layers[-1][1]
         if self.kind == "squashed":
-            return np.tanh(out[..., : out.shape[-1] // 2])
+            return xp.tanh(out[..., : out.shape[-1] // 2])
         return out
+
+    def act(self, obs, xp=np):
+        """Env action in [-1, 1] through the DynSyn map, in numpy or (traceable) jax.numpy."""
+        z = self.latent(obs, xp)
+        if self.group_of is None:
+            return xp.clip(z, -1.0, 1.0)
+        g = self.groups
+        group = xp.clip(z[..., :g], -1.0, 1.0)
+        weights = 1.0 + self.amplitude * xp.tanh(z[..., g:])
+        u = xp.clip(0.5 * (group[..., self.group_of] + 1.0) * weights, 0.0, 1.0)
+        return 2.0 * u - 1.0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)
         if obs.shape[-1] != self.obs_size:
             raise ValueError(f"policy expects observations of size {self.obs_size}, got "
                              f"{obs.shape[-1]}")
-        z = self.latent(obs)
-        if self.group_of is None:
-            return np.clip(z, -1.0, 1.0)
-        g = self.groups
-        group = np.clip(z[..., :g], -1.0, 1.0)
-        weights = 1.0 + self.amplitude * np.tanh(z[..., g:])
-        u = np.clip(0.5 * (group[..., self.group_of] + 1.0) * weights, 0.0, 1.0)
-        return 2.0 * u - 1.0
+        return self.act(obs)

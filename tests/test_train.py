@@ -140,3 +140,17 @@ def test_config_overrides_and_errors():
                    resumable=loop.RESUMABLE_OVERRIDES).total_steps == 5
     with pytest.raises(config_io.ConfigError, match="would change the run"):
         resolve(saved=saved, overrides=("sac.batch_size=8",), resumable=("total_steps",))
+
+
+def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
+    from mjxfoot.rl.evaluate import evaluate_policy
+
+    tmp, whole, _ = ppo_runs
+    policy = NumpyPolicy.load(tmp / "whole" / "policy.npz")
+    out = evaluate_policy(policy, worlds=2, steps=5, model_dir=model_dir)
+    assert out["variant"] == "rigid" and 0.0 <= out["eval/fall_rate"] <= 1.0
+    assert 1.0 <= out["eval/episode_length"] <= 5.0
+    per_joint = out["joint_rmse_deg_per_joint"]
+    assert {"hip_flexion_r", "knee_angle_r", "ankle_angle_r"} <= set(per_joint)
+    assert all(np.isfinite(v) and v >= 0 for v in per_joint.values())
+    assert np.isfinite(out["eval/forward_speed"])

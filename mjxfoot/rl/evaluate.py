@@ -51,3 +51,34 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None):
 
 def tracked_joint_names(env) -> list[str]:
     return [env.skeletal_names[i] for i in list(env.tracked)]
+
+
+def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
+                    steps: int | None = None, seed: int = 0, model_dir=None) -> dict:
+    """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
+    its own config (`variant` overrides the model)."""
+    import dataclasses
+    import time
+
+    from mjxfoot import config_io
+    from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.envs.imitation import ImitationEnv
+
+    env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
+    if variant:
+        env_cfg = dataclasses.replace(env_cfg, variant=variant)
+    env = ImitationEnv(env_cfg, model_dir=model_dir)
+    if env.obs_size != policy.obs_size:
+        raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
+    run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp), worlds, steps)
+    t = time.perf_counter()
+    compiled = run.lower(None, jax.random.PRNGKey(seed)).compile()
+    compile_s = time.perf_counter() - t
+    t = time.perf_counter()
+    metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
+    return {"variant": env_cfg.variant, "worlds": worlds,
+            "steps": steps or env_cfg.episode_steps,
+            **{k: float(v) for k, v in metrics.items()},
+            "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),
+                                                 map(float, per_joint), strict=True)),
+            "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}

@@ -1,0 +1,135 @@
+"""`mjxfoot doctor`: one line per check of the installation, a fix for each problem, exit 1 if any.
+
+Checks: the JAX backend actually in use (a GPU that JAX does not use is a problem), jax / jaxlib /
+CUDA plugin versions, mujoco and mujoco-mjx at the pinned 3.17.0, the persistent compilation
+cache (location, entries, and a write-then-hit probe in two fresh processes), the MS-Human-700
+model and its checksum, free device memory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata as md
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+PINNED_MUJOCO = "3.17.0"
+PROBE = """
+import json, jax, jax.numpy as jnp
+from mjxfoot.jax_setup import setup_jax
+setup_jax({cache!r})
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+events = []
+jax.monitoring.register_event_listener(lambda name, **kw: events.append(name))
+jax.jit(lambda x: jnp.sin(x) @ jnp.cos(x).T + {salt})(jnp.ones((3, 3))).block_until_ready()
+print(json.dumps([e for e in events if "compilation_cache" in e]))
+"""
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return md.version(dist)
+    except md.PackageNotFoundError:
+        return None
+
+
+def _gpu_present() -> bool:
+    if shutil.which("nvidia-smi") is None:
+        return False
+    out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20)
+    return out.returncode == 0 and "GPU" in out.stdout
+
+
+def check_backend() -> tuple[bool, str]:
+    import jax
+
+    backend, devices = jax.default_backend(), jax.devices()
+    line = f"backend {backend}: {len(devices)} x {devices[0].device_kind}"
+    if backend == "cpu" and _gpu_present():
+        return False, (line + " - a GPU is present but JAX fell back to the CPU; install the "
+                       "CUDA build: pip install -U 'jax[cuda13]' (or cuda12 for older drivers)")
+    return True, line
+
+
+def check_versions() -> tuple[bool, str]:
+    jax_v, jaxlib_v = _version("jax"), _version("jaxlib")
+    plugins = {d: _version(d) for d in ("jax-cuda12-plugin", "jax-cuda13-plugin")}
+    plugin = ", ".join(f"{d} {v}" for d, v in plugins.items() if v) or "no CUDA plugin"
+    line = f"jax {jax_v}, jaxlib {jaxlib_v}, {plugin}"
+    if jax_v != jaxlib_v:
+        return False, line + " - jax and jaxlib differ: pip install -U jax jaxlib"
+    return True, line
+
+
+def check_mujoco() -> tuple[bool, str]:
+    mj, mjx = _version("mujoco"), _version("mujoco-mjx")
+    line = f"mujoco {mj}, mujoco-mjx {mjx}"
+    if mj != mjx or mj != PINNED_MUJOCO:
+        return False, (line + f" - must both be {PINNED_MUJOCO} (MJX and the C library disagree "
+                       f"on tendon wrapping otherwise): pip install mujoco=={PINNED_MUJOCO} "
+                       f"mujoco-mjx=={PINNED_MUJOCO}")
+    return True, line
+
+
+def check_cache() -> tuple[bool, str]:
+    from mjxfoot.jax_setup import setup_jax
+
+    path = setup_jax()
+    entries = [p for p in path.iterdir() if p.is_file()]
+    size = sum(p.stat().st_size for p in entries) / 2**20
+    salt = len(entries) + 1.0  # a program this cache has not seen
+    runs = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", PROBE.format(cache=str(path), salt=salt)],
+                             capture_output=True, text=True, timeout=300)
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]) if out.returncode == 0
+                    else None)
+    line = f"compilation cache {path}: {len(entries)} entries, {size:.0f} MiB"
+    if runs[1] is None or not any("hit" in e for e in runs[1]):
+        return False, (line + " - a program compiled twice was not read back from the cache; "
+                       "check that the folder is writable or set MJXFOOT_JAX_CACHE")
+    return True, line + "; write-then-hit probe ok"
+
+
+def check_model(model_dir=None) -> tuple[bool, str]:
+    from mjxfoot import constants as c
+    from mjxfoot.errors import ModelNotFoundError
+    from mjxfoot.model.musculoskeletal import find_model_dir
+
+    try:
+        found = Path(find_model_dir(model_dir))
+    except ModelNotFoundError as e:
+        return False, f"MS-Human-700 not found - {e}"
+    digest = hashlib.sha256((found / c.MODEL_FILE).read_bytes()).hexdigest()[:16]
+    return True, f"MS-Human-700 {found / c.MODEL_FILE} sha256 {digest}"
+
+
+def check_memory() -> tuple[bool, str]:
+    import jax
+
+    stats = jax.devices()[0].memory_stats() or {}
+    if "bytes_limit" in stats:
+        limit = stats["bytes_limit"] / 2**30
+        free = limit - stats.get("bytes_in_use", 0) / 2**30
+        return free > 1.0, f"device memory free {free:.1f} GiB of {limit:.1f}"
+    meminfo = dict(line.split(":", 1) for line in Path("/proc/meminfo").read_text().splitlines())
+    free = int(meminfo["MemAvailable"].split()[0]) / 2**20
+    return free > 1.0, f"host memory available {free:.1f} GiB (CPU backend)"
+
+
+CHECKS = (check_backend, check_versions, check_mujoco, check_cache, check_model, check_memory)
+
+
+def run(model_dir=None) -> dict:
+    rows = []
+    for check in CHECKS:
+        try:
+            ok, line = check(model_dir) if check is check_model else check()
+        except Exception as e:  # a broken install must still give a line, not a traceback
+            ok, line = False, f"{check.__name__}: {type(e).__name__}: {e}"
+        print(("ok   " if ok else "FAIL ") + line, flush=True)
+        rows.append({"check": check.__name__.removeprefix("check_"), "ok": ok, "line": line})
+    return {"checks": rows, "all_ok": all(r["ok"] for r in rows)}
