@@ -47,7 +47,8 @@ def test_clipped_loss_by_hand():
     logp_new = gaussian_log_prob(action, mean, log_std)
     old = logp_new - jnp.array([0.5, -0.5])  # ratios e^0.5 and e^-0.5, both outside the clip
     adv = jnp.array([1.0, -1.0])
-    tr = Transition(obs, action, old, jnp.zeros(2), jnp.zeros(2, bool), jnp.zeros(2, bool), obs)
+    tr = Transition(obs, action, old, jnp.zeros(2), jnp.zeros(2, bool), jnp.zeros(2, bool), obs,
+                    jnp.zeros(2))
     loss, m = ppo.loss((ts.actor, ts.critic), ts.norm, tr, adv, jnp.zeros(2))
     a = (adv - adv.mean()) / (adv.std() + 1e-8)
     r = np.exp([0.5, -0.5])

@@ -345,8 +345,10 @@ def _fill_replay(run: Run, env_step, perf: dict) -> None:
 
 
 def _reward_terms(env_state) -> dict:
-    """Mean of each reward term over the worlds at the iteration's last step."""
-    return {k: float(np.mean(v)) for k, v in jax.device_get(env_state.metrics).items()}
+    """Mean of each reward term over the worlds at the iteration's last step (the learners count
+    `perf/nonfinite_resets` over the whole iteration)."""
+    return {k: float(np.mean(v)) for k, v in jax.device_get(env_state.metrics).items()
+            if k.startswith("reward/")}
 
 
 def _progress(enabled: bool, run: Run, end_it: int):

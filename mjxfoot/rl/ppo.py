@@ -68,6 +68,12 @@ class Transition:
     terminated: jnp.ndarray
     ended: jnp.ndarray
     next_obs: jnp.ndarray
+    nonfinite: jnp.ndarray  # worlds reset for going non-finite (0 for envs without the count)
+
+
+def nonfinite_resets(state) -> jnp.ndarray:
+    metrics = getattr(state, "metrics", None) or {}
+    return metrics.get("perf/nonfinite_resets", jnp.zeros_like(state.reward))
 
 
 class PPO:
@@ -125,7 +131,8 @@ class PPO:
             action, log_prob = self.sample(ts, state.obs, k)
             nxt = env_step(state, self.action_map(action, amp))
             tr = Transition(state.obs, action, log_prob, nxt.reward, nxt.terminated,
-                            nxt.terminated | nxt.truncated, nxt.info["final_obs"])
+                            nxt.terminated | nxt.truncated, nxt.info["final_obs"],
+                            nonfinite_resets(nxt))
             return nxt, tr
 
         return jax.lax.scan(one, env_state, jax.random.split(key, self.config.unroll))
@@ -188,7 +195,8 @@ class PPO:
             ts, metrics = self.update(ts, traj, adv, targets, k_upd)
             metrics = {**metrics, "train/reward_per_step": jnp.mean(traj.reward),
                        "train/episodes_ended": jnp.sum(traj.ended),
-                       "train/dynsyn_amplitude": self.amplitude(ts)}
+                       "train/dynsyn_amplitude": self.amplitude(ts),
+                       "perf/nonfinite_resets": jnp.sum(traj.nonfinite)}
             return ts.replace(iteration=ts.iteration + 1), env_state, metrics
 
         return jax.jit(iteration)

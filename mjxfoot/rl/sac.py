@@ -18,6 +18,7 @@ from flax import struct
 from mjxfoot.rl.dynsyn import ActionMap
 from mjxfoot.rl.networks import QNetwork, SquashedGaussianActor, squashed_log_prob
 from mjxfoot.rl.normalize import RunningNorm
+from mjxfoot.rl.ppo import nonfinite_resets
 from mjxfoot.rl.replay import ReplayBuffer
 
 
@@ -184,11 +185,11 @@ class SAC:
             nxt = env_step(state, self.action_map(latent, amp))
             tr = {"obs": state.obs, "action": latent, "reward": nxt.reward,
                   "terminated": nxt.terminated.astype(jnp.float32),
-                  "next_obs": nxt.info["final_obs"]}
+                  "next_obs": nxt.info["final_obs"], "nonfinite": nonfinite_resets(nxt)}
             return nxt, tr
 
         env_state, traj = jax.lax.scan(one, env_state, jax.random.split(key, self.config.unroll))
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), traj)
+        flat = {k: v.reshape((-1,) + v.shape[2:]) for k, v in traj.items() if k != "nonfinite"}
         ts = ts.replace(replay=ts.replay.insert(flat), norm=ts.norm.update(traj["obs"]))
         return ts, env_state, traj
 
@@ -217,6 +218,7 @@ class SAC:
             metrics = {**jax.tree.map(jnp.mean, metrics),
                        "train/reward_per_step": jnp.mean(traj["reward"]),
                        "train/terminations": jnp.sum(traj["terminated"]),
+                       "perf/nonfinite_resets": jnp.sum(traj["nonfinite"]),
                        "train/dynsyn_amplitude": self.amplitude(ts)}
             return ts.replace(iteration=ts.iteration + 1), env_state, metrics
 
