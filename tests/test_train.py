@@ -154,3 +154,16 @@ def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     assert {"hip_flexion_r", "knee_angle_r", "ankle_angle_r"} <= set(per_joint)
     assert all(np.isfinite(v) and v >= 0 for v in per_joint.values())
     assert np.isfinite(out["eval/forward_speed"])
+
+
+def test_same_seed_same_metrics(ppo_runs):
+    """Two runs from the same config and seed log identical learning metrics (CPU)."""
+    tmp, _, _ = ppo_runs
+
+    def first_iteration(name):
+        lines = [json.loads(x) for x in (tmp / name / "metrics.jsonl").read_text().splitlines()]
+        row = next(r for r in lines if "train/policy_loss" in r)
+        return {k: v for k, v in row.items() if not k.startswith("perf/")}
+
+    a, b = first_iteration("whole"), first_iteration("part")
+    assert a == b and len(a) > 5
