@@ -173,6 +173,15 @@ def cmd_doctor(args) -> dict:
     return run(args.model_dir)
 
 
+def cmd_play(args) -> dict:
+    from mjxfoot.play import play
+    from mjxfoot.policy import NumpyPolicy
+
+    policy = NumpyPolicy.load(args.policy)
+    return {"policy": str(args.policy), **play(policy, args.variant, args.episodes, args.steps,
+                                               args.seed, args.model_dir)}
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -246,6 +255,14 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
+    s = sub.add_parser("play", help="a policy export in plain MuJoCo C (sim-to-sim check)")
+    s.add_argument("--policy", required=True, help="policy.npz or a run folder")
+    s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default="flex-native")
+    s.add_argument("--episodes", type=int, default=4)
+    s.add_argument("--steps", type=int, default=None, help="default: the episode length")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_play)
     s = sub.add_parser("doctor", help="check the installation: backend, versions, cache, model")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_doctor)

@@ -167,3 +167,28 @@ def test_same_seed_same_metrics(ppo_runs):
 
     a, b = first_iteration("whole"), first_iteration("part")
     assert a == b and len(a) > 5
+
+
+def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
+    """The C-side observation equals MJX's for the same state; play runs rigid and flex-native."""
+    import mujoco
+
+    from mjxfoot.envs.reference import lookup
+    from mjxfoot.play import CData, CEnv, play
+
+    tmp, whole, _ = ppo_runs
+    env = whole.env
+    state = jax.jit(env.reset)(jax.random.PRNGKey(11))
+    cenv = CEnv(env.config, model_dir, mjx_model=False)
+    m = cenv.built.model
+    d = mujoco.MjData(m)
+    q_ref, v_ref = map(np.asarray, lookup(env.ref, state.info["t0"]))
+    d.qpos[cenv.built.skeletal_qpos], d.qvel[cenv.built.skeletal_qvel] = q_ref, v_ref
+    mujoco.mj_forward(m, d)
+    obs_c = np.asarray(cenv._obs(CData.read(m, d, cenv.pelvis), {"t0": state.info["t0"],
+                                                                 "step": 0}))
+    np.testing.assert_allclose(obs_c, np.asarray(state.obs), atol=2e-3, rtol=1e-3)
+    policy = NumpyPolicy.load(tmp / "whole")
+    for variant in ("rigid", "flex-native"):
+        out = play(policy, variant, episodes=1, steps=3, model_dir=model_dir)
+        assert out["eval/episode_length"] >= 1 and np.isfinite(out["eval/joint_rmse_deg"])

@@ -37,10 +37,12 @@ class State:
 class ImitationEnv:
     """Holds the compiled model, the reference and the index arrays (resolved once)."""
 
-    def __init__(self, config: EnvConfig = EnvConfig(), model_dir=None):
+    def __init__(self, config: EnvConfig = EnvConfig(), model_dir=None, mjx_model: bool = True):
+        """`mjx_model=False` skips the MJX model: the observation and reward code then serves
+        MuJoCo C data (`mjxfoot.play`), which is how `flex-native` runs a policy."""
         self.config = config
         self.built = build(config.variant, model_dir=model_dir)
-        self.mx = to_mjx(self.built)
+        self.mx = to_mjx(self.built) if mjx_model else None
         m = self.built.model
         self.skeletal_names = self.built.skeletal_joint_names
         self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)

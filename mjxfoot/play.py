@@ -1,0 +1,108 @@
+"""`mjxfoot play`: a policy export run in plain MuJoCo C on the CPU (sim-to-sim check).
+
+The MJX-trained policy drives MuJoCo C's own integrator, and for `flex-native` the native flex
+foot. Observation, reward and fall test are the env's own code (`ImitationEnv._obs`, `_terms`),
+fed with MuJoCo C data through `CData`, so they mean exactly what they mean in training. Reports
+the metrics of `mjxfoot eval`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import mujoco
+import numpy as np
+
+from mjxfoot import config_io
+from mjxfoot.envs.config import EnvConfig
+from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.envs.reference import lookup
+
+
+@dataclasses.dataclass
+class CData:
+    """The MjData fields the env's observation and reward read, as arrays (MJX's shapes)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    act: np.ndarray
+    actuator_force: np.ndarray
+    subtree_com: np.ndarray
+    xpos: np.ndarray
+    xmat: np.ndarray
+    com_vel: np.ndarray
+
+    @classmethod
+    def read(cls, m: mujoco.MjModel, d: mujoco.MjData, body: int) -> CData:
+        mujoco.mj_subtreeVel(m, d)
+        return cls(d.qpos.copy(), d.qvel.copy(), d.qacc.copy(), d.act.copy(),
+                   d.actuator_force.copy(), d.subtree_com.copy(), d.xpos.copy(),
+                   d.xmat.reshape(-1, 3, 3).copy(), d.subtree_linvel[body].copy())
+
+
+class CEnv(ImitationEnv):
+    def _com_vel(self, data):
+        return data.com_vel
+
+
+def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | None = None,
+         seed: int = 0, model_dir=None) -> dict:
+    env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
+    env = CEnv(dataclasses.replace(env_cfg, variant=variant), model_dir, mjx_model=False)
+    if env.obs_size != policy.obs_size:
+        raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
+    m, d = env.built.model, mujoco.MjData(env.built.model)
+    steps = steps or env_cfg.episode_steps
+    rng = np.random.default_rng(seed)
+    tracked = np.asarray(env.tracked)
+    rows, t_start = [], time.perf_counter()
+    for _ in range(episodes):
+        rows.append(_episode(env, policy, m, d, float(rng.uniform(0, env.ref.period)), steps,
+                             tracked))
+    length = np.array([r["length"] for r in rows])
+    sq = np.sum([r["sq"] for r in rows], axis=0) / max(length.sum(), 1)
+    per_joint = np.rad2deg(np.sqrt(sq))
+    names = [env.skeletal_names[i] for i in tracked]
+    return {"variant": variant, "episodes": episodes, "steps": steps,
+            "eval/episode_return": float(np.mean([r["ret"] for r in rows])),
+            "eval/episode_length": float(length.mean()),
+            "eval/fall_rate": float(np.mean([r["fell"] for r in rows])),
+            "eval/forward_speed": float(np.sum([r["speed"] for r in rows]) / max(length.sum(), 1)),
+            "eval/joint_rmse_deg": float(per_joint.mean()),
+            "joint_rmse_deg_per_joint": dict(zip(names, map(float, per_joint), strict=True)),
+            "perf/run_s": time.perf_counter() - t_start}
+
+
+def _episode(env, policy, m, d, t0: float, steps: int, tracked) -> dict:
+    mujoco.mj_resetData(m, d)
+    q_ref, v_ref = map(np.asarray, lookup(env.ref, t0))
+    d.qpos[env.built.skeletal_qpos] = q_ref
+    d.qvel[env.built.skeletal_qvel] = v_ref
+    mujoco.mj_forward(m, d)
+    info = {"t0": t0, "step": 0}
+    obs = np.asarray(env._obs(CData.read(m, d, env.pelvis), info))
+    out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(tracked)), "speed": 0.0, "fell": False}
+    w = env.config.weights
+    for k in range(steps):
+        d.ctrl[:] = np.clip((policy(obs) + 1.0) * 0.5, 0.0, 1.0)
+        for _ in range(env.config.substeps):
+            mujoco.mj_step(m, d)
+        info = {"t0": t0, "step": k + 1}
+        data = CData.read(m, d, env.pelvis)
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            out["fell"] = True
+            break
+        terms, fallen = env._terms(data, info)
+        q_ref = np.asarray(lookup(env.ref, t0 + (k + 1) * env.config.ctrl_dt)[0])
+        err = (data.qpos[env.built.skeletal_qpos] - q_ref)[tracked]
+        out["ret"] += float(sum(getattr(w, n) * float(v) for n, v in terms.items()))
+        out["length"] += 1
+        out["sq"] += err**2
+        out["speed"] += float(data.com_vel[0])
+        if bool(fallen):
+            out["fell"] = True
+            break
+        obs = np.asarray(env._obs(data, info))
+    return out
