@@ -14,10 +14,9 @@ import time
 import mujoco
 import numpy as np
 
-from mjxfoot import config_io
-from mjxfoot.envs.config import EnvConfig
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.envs.reference import lookup
+from mjxfoot.rl.evaluate import policy_env
 
 
 @dataclasses.dataclass
@@ -49,12 +48,9 @@ class CEnv(ImitationEnv):
 
 def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | None = None,
          seed: int = 0, model_dir=None) -> dict:
-    env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
-    env = CEnv(dataclasses.replace(env_cfg, variant=variant), model_dir, mjx_model=False)
-    if env.obs_size != policy.obs_size:
-        raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
+    env = policy_env(CEnv, policy, variant, model_dir, mjx_model=False)
     m, d = env.built.model, mujoco.MjData(env.built.model)
-    steps = steps or env_cfg.episode_steps
+    steps = steps or env.config.episode_steps
     rng = np.random.default_rng(seed)
     tracked = np.asarray(env.tracked)
     rows, t_start = [], time.perf_counter()

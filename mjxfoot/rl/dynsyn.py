@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from mjxfoot.config_io import save_json
 from mjxfoot.constants import ROOT_JOINTS
 from mjxfoot.errors import ModelFormatError
 
@@ -75,9 +76,7 @@ class Grouping:
                "medoids": self.medoids.tolist(),
                "groups": {self.muscle_names[m]: self.members(g)
                           for g, m in enumerate(self.medoids)}}
-        tmp = Path(f"{path}.tmp")
-        tmp.write_text(json.dumps(doc, indent=1))
-        os.replace(tmp, path)
+        save_json(doc, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Grouping:

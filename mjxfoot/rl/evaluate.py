@@ -57,19 +57,12 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
                     steps: int | None = None, seed: int = 0, model_dir=None) -> dict:
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
     its own config (`variant` overrides the model)."""
-    import dataclasses
     import time
 
-    from mjxfoot import config_io
-    from mjxfoot.envs.config import EnvConfig
     from mjxfoot.envs.imitation import ImitationEnv
 
-    env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
-    if variant:
-        env_cfg = dataclasses.replace(env_cfg, variant=variant)
-    env = ImitationEnv(env_cfg, model_dir=model_dir)
-    if env.obs_size != policy.obs_size:
-        raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
+    env = policy_env(ImitationEnv, policy, variant, model_dir)
+    env_cfg = env.config
     run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp), worlds, steps)
     t = time.perf_counter()
     compiled = run.lower(None, jax.random.PRNGKey(seed)).compile()
@@ -82,3 +75,19 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
             "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),
                                                  map(float, per_joint), strict=True)),
             "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
+
+
+def policy_env(env_cls, policy, variant: str | None, model_dir=None, **kw):
+    """The env a policy export was trained in (its saved EnvConfig), `variant` swapped in."""
+    import dataclasses
+
+    from mjxfoot import config_io
+    from mjxfoot.envs.config import EnvConfig
+
+    env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
+    if variant:
+        env_cfg = dataclasses.replace(env_cfg, variant=variant)
+    env = env_cls(env_cfg, model_dir, **kw)
+    if env.obs_size != policy.obs_size:
+        raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
+    return env

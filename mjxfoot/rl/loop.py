@@ -178,12 +178,12 @@ def _saved_learner(run: Run, ts):
 
 
 def _restore(run: Run) -> None:
-    meta = run.checkpointer.meta()
+    saved, ours = run.checkpointer.meta(), run.meta()
     for key in ("learner", "obs_size", "latent_size", "variant"):
-        if meta.get(key) != run.meta()[key]:
+        if saved.get(key) != ours[key]:
             raise CheckpointError(
-                f"{run.checkpointer.directory}: checkpoint has {key}={meta.get(key)!r}, this run "
-                f"{run.meta()[key]!r}; resume with the run's own config.json")
+                f"{run.checkpointer.directory}: checkpoint has {key}={saved.get(key)!r}, this run "
+                f"{ours[key]!r}; resume with the run's own config.json")
     fresh_replay = getattr(run.ts, "replay", None)
     template = _saved_learner(run, run.ts)
     ts, env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
@@ -196,11 +196,12 @@ def _restore(run: Run) -> None:
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
     """Stage 2: networks and normalizer from stage 1; fresh optimizer, counters and buffer."""
+    ours = run.meta()
     for key in ("learner", "obs_size", "latent_size"):
-        if init_meta.get(key) != run.meta()[key]:
+        if init_meta.get(key) != ours[key]:
             raise CheckpointError(
                 f"--init-from {init_from}: stage-1 run has {key}={init_meta.get(key)!r}, this run "
-                f"{run.meta()[key]!r}; use the same learner and DynSyn settings in both stages")
+                f"{ours[key]!r}; use the same learner and DynSyn settings in both stages")
     raw = Checkpointer(init_from / "checkpoints").raw_learner()
     ts = run.ts
     try:
@@ -268,8 +269,8 @@ def _compile_key(run: Run, what: str) -> str:
     """Everything the compiled function depends on (config, DynSyn map, schedule offset)."""
     doc = {k: v for k, v in config_io.to_dict(run.cfg).items()
            if k not in RESUMABLE_OVERRIDES or k == "total_steps"}
-    return json.dumps([what, doc, run.init_env_steps, run.meta()["dynsyn_group_of"]],
-                      sort_keys=True)
+    groups = None if run.grouping is None else run.grouping.group_of.tolist()
+    return json.dumps([what, doc, run.init_env_steps, groups], sort_keys=True)
 
 
 def _policy_fn(learner):
