@@ -135,18 +135,12 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
                            preset: str = "paper", seed: int = 0) -> dict:
     """End-to-end training throughput (simulation + learning): env control steps per second of
     the jitted training iteration, compile timed apart."""
-    import dataclasses
-
     from mjxfoot.envs import wrappers
-    from mjxfoot.rl import dynsyn, loop
-    from mjxfoot.rl.config import PRESETS
-
-    cfg = PRESETS[preset]()
-    cfg = dataclasses.replace(cfg, learner=learner,
-                              env=dataclasses.replace(cfg.env, variant=variant),
-                              **{learner: dataclasses.replace(getattr(cfg, learner),
-                                                              worlds=worlds)})
     from mjxfoot.envs.imitation import ImitationEnv
+    from mjxfoot.rl import dynsyn, loop
+    from mjxfoot.rl.config import resolve
+
+    cfg = resolve(preset, variant, learner, (f"{learner}.worlds={worlds}",))
 
     env = ImitationEnv(cfg.env)
     amap = dynsyn.ActionMap.dynsyn(dynsyn.grouping_for(env.built, cfg.dynsyn), cfg.dynsyn)

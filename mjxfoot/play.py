@@ -16,7 +16,7 @@ import numpy as np
 
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.envs.reference import lookup
-from mjxfoot.rl.evaluate import policy_env
+from mjxfoot.rl.evaluate import policy_env, tracked_joint_names
 
 
 @dataclasses.dataclass
@@ -52,15 +52,13 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
     m, d = env.built.model, mujoco.MjData(env.built.model)
     steps = steps or env.config.episode_steps
     rng = np.random.default_rng(seed)
-    tracked = np.asarray(env.tracked)
+    names = tracked_joint_names(env)
     rows, t_start = [], time.perf_counter()
     for _ in range(episodes):
-        rows.append(_episode(env, policy, m, d, float(rng.uniform(0, env.ref.period)), steps,
-                             tracked))
+        rows.append(_episode(env, policy, m, d, float(rng.uniform(0, env.ref.period)), steps))
     length = np.array([r["length"] for r in rows])
     sq = np.sum([r["sq"] for r in rows], axis=0) / max(length.sum(), 1)
     per_joint = np.rad2deg(np.sqrt(sq))
-    names = [env.skeletal_names[i] for i in tracked]
     return {"variant": variant, "episodes": episodes, "steps": steps,
             "eval/episode_return": float(np.mean([r["ret"] for r in rows])),
             "eval/episode_length": float(length.mean()),
@@ -71,7 +69,7 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
             "perf/run_s": time.perf_counter() - t_start}
 
 
-def _episode(env, policy, m, d, t0: float, steps: int, tracked) -> dict:
+def _episode(env, policy, m, d, t0: float, steps: int) -> dict:
     mujoco.mj_resetData(m, d)
     q_ref, v_ref = map(np.asarray, lookup(env.ref, t0))
     d.qpos[env.built.skeletal_qpos] = q_ref
@@ -79,7 +77,7 @@ def _episode(env, policy, m, d, t0: float, steps: int, tracked) -> dict:
     mujoco.mj_forward(m, d)
     info = {"t0": t0, "step": 0}
     obs = np.asarray(env._obs(CData.read(m, d, env.pelvis), info))
-    out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(tracked)), "speed": 0.0, "fell": False}
+    out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False}
     w = env.config.weights
     for k in range(steps):
         d.ctrl[:] = np.clip((policy(obs) + 1.0) * 0.5, 0.0, 1.0)
@@ -91,8 +89,7 @@ def _episode(env, policy, m, d, t0: float, steps: int, tracked) -> dict:
             out["fell"] = True
             break
         terms, fallen = env._terms(data, info)
-        q_ref = np.asarray(lookup(env.ref, t0 + (k + 1) * env.config.ctrl_dt)[0])
-        err = (data.qpos[env.built.skeletal_qpos] - q_ref)[tracked]
+        err = np.asarray(env.tracking_error(data, info))
         out["ret"] += float(sum(getattr(w, n) * float(v) for n, v in terms.items()))
         out["length"] += 1
         out["sq"] += err**2

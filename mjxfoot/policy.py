@@ -22,6 +22,17 @@ NORM_CLIP = 10.0  # mjxfoot.rl.normalize.RunningNorm's clip
 NORM_EPS = 1e-8
 
 
+def grouped_action(latent, group_of, groups: int, amplitude, xp=np):
+    """The DynSyn map (mjxfoot.rl.dynsyn): latent [groups + nu] -> env action in [-1, 1].
+    One formula for training (xp = jax.numpy) and the export (numpy)."""
+    if group_of is None:
+        return xp.clip(latent, -1.0, 1.0)
+    group = xp.clip(latent[..., :groups], -1.0, 1.0)
+    weights = 1.0 + amplitude * xp.tanh(latent[..., groups:])
+    u = xp.clip(0.5 * (group[..., group_of] + 1.0) * weights, 0.0, 1.0)
+    return 2.0 * u - 1.0
+
+
 class PolicyFormatError(MjxfootError, ValueError):
     """Not a policy export, or one from an incompatible version."""
 
@@ -70,14 +81,8 @@ class NumpyPolicy:
 
     def act(self, obs, xp=np):
         """Env action in [-1, 1] through the DynSyn map, in numpy or (traceable) jax.numpy."""
-        z = self.latent(obs, xp)
-        if self.group_of is None:
-            return xp.clip(z, -1.0, 1.0)
-        g = self.groups
-        group = xp.clip(z[..., :g], -1.0, 1.0)
-        weights = 1.0 + self.amplitude * xp.tanh(z[..., g:])
-        u = xp.clip(0.5 * (group[..., self.group_of] + 1.0) * weights, 0.0, 1.0)
-        return 2.0 * u - 1.0
+        return grouped_action(self.latent(obs, xp), self.group_of, self.groups, self.amplitude,
+                              xp)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float32)

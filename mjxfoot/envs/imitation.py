@@ -128,6 +128,11 @@ class ImitationEnv:
         }
         return terms, fallen
 
+    def tracking_error(self, data, info) -> jnp.ndarray:
+        """Tracked-joint error against the reference at the state's time, rad."""
+        q_ref = lookup(self.ref, self._time(info))[0]
+        return (data.qpos[self.skel_q] - q_ref)[self.tracked]
+
     def fallen(self, data, tracking_error) -> jnp.ndarray:
         """Pelvis too low, trunk tilted too far, or tracking lost (documented bounds)."""
         cfg = self.config

@@ -30,6 +30,7 @@ from flax import struct
 from mjxfoot.config_io import save_json
 from mjxfoot.constants import ROOT_JOINTS
 from mjxfoot.errors import ModelFormatError
+from mjxfoot.policy import grouped_action
 
 GROUPING_FILE = "dynsyn_{variant}.json"
 SHIPPED_DIR = Path(__file__).resolve().parents[2] / "models" / "dynsyn"
@@ -247,9 +248,4 @@ class ActionMap:
         return self.max_weight * frac
 
     def __call__(self, latent: jnp.ndarray, amplitude) -> jnp.ndarray:
-        if self.group_of is None:
-            return jnp.clip(latent, -1.0, 1.0)
-        group = jnp.clip(latent[..., : self.groups], -1.0, 1.0)
-        weights = 1.0 + amplitude * jnp.tanh(latent[..., self.groups:])
-        u = jnp.clip(0.5 * (group[..., self.group_of] + 1.0) * weights, 0.0, 1.0)
-        return 2.0 * u - 1.0
+        return grouped_action(latent, self.group_of, self.groups, amplitude, jnp)

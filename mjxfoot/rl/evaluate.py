@@ -5,7 +5,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mjxfoot.envs.reference import lookup
 from mjxfoot.envs.wrappers import _finite
 
 
@@ -18,17 +17,14 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None):
     steps = steps or env.config.episode_steps
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
 
-    def tracking_error(state):
-        q = state.data.qpos[:, env.skel_q]
-        q_ref = jax.vmap(lambda info: lookup(env.ref, env._time(info))[0])(state.info)
-        return (q - q_ref)[:, env.tracked]
+    tracking_error = jax.vmap(env.tracking_error)
 
     def run(params, key):
         def one(carry, _):
             s, alive, ret, length, sq, speed = carry
             nxt = step(s, policy_fn(params, s.obs))
             w = alive.astype(jnp.float32)
-            err = jnp.nan_to_num(tracking_error(nxt)) * w[:, None]
+            err = jnp.nan_to_num(tracking_error(nxt.data, nxt.info)) * w[:, None]
             vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
             alive = alive & ~nxt.terminated & jax.vmap(_finite)(nxt)
             return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sq + err**2,
@@ -64,9 +60,9 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     env = policy_env(ImitationEnv, policy, variant, model_dir)
     env_cfg = env.config
     run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp), worlds, steps)
-    t = time.perf_counter()
-    compiled = run.lower(None, jax.random.PRNGKey(seed)).compile()
-    compile_s = time.perf_counter() - t
+    from mjxfoot.rl.loop import compile_fn  # here: the loop imports this module
+
+    compiled, compile_s = compile_fn(run, None, jax.random.PRNGKey(seed))
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
     return {"variant": env_cfg.variant, "worlds": worlds,

@@ -106,6 +106,7 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run_dir = Path(run_dir)
     ckpt_dir = run_dir / "checkpoints"
     has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
+    checkpointer = Checkpointer(ckpt_dir, cfg.keep_checkpoints)
     if has_ckpt and not resume:
         raise MjxfootError(f"{run_dir} already holds checkpoints: pass --resume to continue "
                            "that run, or choose a new --run-dir (nothing was overwritten)")
@@ -114,7 +115,8 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run_dir.mkdir(parents=True, exist_ok=True)
     if resume:  # the run's own record decides; --init-from only matters when a run starts
         init_from, init_meta = None, None
-        init_steps = int(Checkpointer(ckpt_dir).meta().get("init_env_steps", 0))
+        saved_meta = checkpointer.meta()
+        init_steps = int(saved_meta.get("init_env_steps", 0))
     else:
         init_meta = _init_meta(init_from) if init_from else None
         init_steps = int(init_meta["env_steps"]) if init_meta else 0
@@ -122,15 +124,15 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     grouping = _grouping(cfg, env, run_dir, init_from)
     action_map = _action_map(cfg, grouping, init_steps)
     learner, total = make_learner(cfg, env.obs_size, env.action_size, action_map)
-    run = Run(cfg, run_dir, env, learner, total, grouping,
-              Checkpointer(ckpt_dir, cfg.keep_checkpoints), init_env_steps=init_steps)
+    run = Run(cfg, run_dir, env, learner, total, grouping, checkpointer,
+              init_env_steps=init_steps)
     key_learner, key_env = jax.random.split(jax.random.PRNGKey(cfg.seed))
     run.ts = learner.init(key_learner)
     worlds = cfg.learner_config.worlds
     # jitted: eager MJX dispatch op by op takes minutes; compiled it is seconds (and cached)
     run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
     if resume:
-        _restore(run)
+        _restore(run, saved_meta)
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
     config_io.save_json(config_io.to_dict(cfg), run_dir / "config.json")
@@ -172,13 +174,15 @@ def _loop_template():
 
 
 def _saved_learner(run: Run, ts):
-    if run.learner.name == "sac" and not run.cfg.keep_replay:
-        return ts.replace(replay=None)
-    return ts
+    return ts.replace(replay=None) if _drops_replay(run) else ts
 
 
-def _restore(run: Run) -> None:
-    saved, ours = run.checkpointer.meta(), run.meta()
+def _drops_replay(run: Run) -> bool:
+    return run.learner.name == "sac" and not run.cfg.keep_replay
+
+
+def _restore(run: Run, saved: dict) -> None:
+    ours = run.meta()
     for key in ("learner", "obs_size", "latent_size", "variant"):
         if saved.get(key) != ours[key]:
             raise CheckpointError(
@@ -188,7 +192,7 @@ def _restore(run: Run) -> None:
     template = _saved_learner(run, run.ts)
     ts, env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
                                                          _loop_template())
-    if run.learner.name == "sac" and not run.cfg.keep_replay:
+    if _drops_replay(run):
         ts = ts.replace(replay=fresh_replay)
     run.ts, run.env_state = ts, env_state
     run.env_steps, run.wall_s = int(loop["env_steps"]), float(loop["wall_s"])
