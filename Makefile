@@ -11,7 +11,12 @@ LEARNER ?= ppo
 RUNS ?= runs
 ARGS ?=
 
-.PHONY: setup test validate bench foot-mesh lint doctor train-rigid train-flex train-flex-scratch
+# Analysis: POLICY a policy.npz, a run folder or `reference` (clip playback); VARIANTS side by side.
+POLICY ?= $(RUNS)/flex
+VARIANTS ?= rigid,flex
+
+.PHONY: setup test validate bench foot-mesh lint doctor train-rigid train-flex train-flex-scratch \
+	analyze
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -39,6 +44,9 @@ train-flex:
 train-flex-scratch:
 	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
 		--run-dir $(RUNS)/flex-scratch $(ARGS)
+
+analyze:
+	$(BIN)/mjxfoot analyze --policy $(POLICY) --variant $(VARIANTS) --out-dir out/analysis $(ARGS)
 
 doctor:
 	$(BIN)/mjxfoot doctor --out out/doctor.json

@@ -182,6 +182,33 @@ def cmd_play(args) -> dict:
                                                args.seed, args.model_dir)}
 
 
+def _columns(text: str | None) -> dict | None:
+    if not text:
+        return None
+    try:
+        return dict(part.split("=", 1) for part in text.split(","))
+    except ValueError:
+        raise ValueError(f"--mot-columns {text!r}: write r=COLUMN,l=COLUMN") from None
+
+
+def cmd_analyze(args) -> dict:
+    from tqdm import tqdm
+
+    from mjxfoot.analysis.analyze import HEADLINE, analyze, finite_or_none
+    from mjxfoot.jax_setup import setup_jax
+
+    setup_jax()
+    variants = [v for v in args.variant.split(",") if v]
+    with tqdm(total=args.episodes * len(variants), desc="analyze episodes", unit="ep",
+              disable=args.no_progress) as bar:
+        result = analyze(args.policy, variants, args.out_dir, args.episodes, args.steps,
+                         args.engine, args.seed, args.stride, args.mot, _columns(args.mot_columns),
+                         args.subject_mass, args.plantar, args.model_dir, progress=bar.update)
+    return finite_or_none({"report": str(Path(args.out_dir) / "report.md"),
+                            "info": result["info"],
+                            **{v: {k: result[v].get(k) for k in HEADLINE} for v in variants}})
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -263,6 +290,30 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_play)
+    s = sub.add_parser("analyze", help="gait analysis of a policy: GRF, contact maps, strain, "
+                       "ZMP, energy; report rigid vs flex")
+    s.add_argument("--policy", required=True,
+                   help="policy.npz or a run folder; 'reference' plays the reference clip back")
+    s.add_argument("--variant", default="rigid,flex",
+                   help="comma-separated: rigid, flex, flex-native (side by side in the report)")
+    s.add_argument("--episodes", type=int, default=12)
+    s.add_argument("--steps", type=int, default=None, help="default: the episode length")
+    s.add_argument("--engine", choices=("auto", "mjx", "c"), default="auto",
+                   help="auto: batched MJX on a GPU, MuJoCo C on a CPU (flex-native: C)")
+    s.add_argument("--stride", type=int, default=2,
+                   help="record every this many physics steps (2: 250 Hz)")
+    s.add_argument("--out-dir", default="analysis", help="metrics.json, figures, report.md")
+    s.add_argument("--mot", default=None, help="human force-plate GRF, OpenSim .mot")
+    s.add_argument("--mot-columns", default=None,
+                   help="vertical-force columns of --mot: r=COLUMN,l=COLUMN")
+    s.add_argument("--subject-mass", type=float, default=None,
+                   help="kg, to normalize --mot (default: its mean force over whole cycles)")
+    s.add_argument("--plantar", default=None,
+                   help="plantar summary JSON {heel_peak_bw, forefoot_peak_bw}")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_analyze)
     s = sub.add_parser("doctor", help="check the installation: backend, versions, cache, model")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_doctor)

@@ -15,6 +15,9 @@ ROOT_JOINTS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pe
 
 SIDES = ("r", "l")
 
+# Sagittal joints the gait analysis compares with the reference ("<name>_<side>").
+GAIT_JOINTS = ("hip_flexion", "knee_angle", "ankle_angle")
+
 # The calcaneus carries the deformable foot (paper: the foot mesh is a child of the calcaneus).
 CALCANEUS_BODY = {"r": "calcn_r", "l": "calcn_l"}
 TOES_BODY = {"r": "toes_r", "l": "toes_l"}

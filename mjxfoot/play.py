@@ -14,7 +14,7 @@ import time
 import mujoco
 import numpy as np
 
-from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.envs.imitation import ImitationEnv, excitation
 from mjxfoot.envs.reference import lookup
 from mjxfoot.rl.evaluate import policy_env, tracked_joint_names
 
@@ -69,20 +69,29 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
             "perf/run_s": time.perf_counter() - t_start}
 
 
-def _episode(env, policy, m, d, t0: float, steps: int) -> dict:
+def reference_state(env, m, d, t0: float) -> None:
+    """Reset `d` to the reference pose and velocity at time t0 (the env's reset, in C)."""
     mujoco.mj_resetData(m, d)
     q_ref, v_ref = map(np.asarray, lookup(env.ref, t0))
     d.qpos[env.built.skeletal_qpos] = q_ref
     d.qvel[env.built.skeletal_qvel] = v_ref
     mujoco.mj_forward(m, d)
+
+
+def _episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> dict:
+    """One episode from the reference state at t0; `on_substep(m, d)` after every physics step
+    (the gait analysis records there)."""
+    reference_state(env, m, d, t0)
     info = {"t0": t0, "step": 0}
     obs = np.asarray(env._obs(CData.read(m, d, env.pelvis), info))
     out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False}
     w = env.config.weights
     for k in range(steps):
-        d.ctrl[:] = np.clip((policy(obs) + 1.0) * 0.5, 0.0, 1.0)
+        d.ctrl[:] = excitation(policy(obs), np)
         for _ in range(env.config.substeps):
             mujoco.mj_step(m, d)
+            if on_substep is not None:
+                on_substep(m, d)
         info = {"t0": t0, "step": k + 1}
         data = CData.read(m, d, env.pelvis)
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):

@@ -34,6 +34,11 @@ class State:
     info: dict  # step, t0 (reference time at reset), key
 
 
+def excitation(action, xp=jnp):
+    """Env action in [-1, 1] -> muscle excitation (ctrl) in [0, 1]."""
+    return xp.clip((action + 1.0) * 0.5, 0.0, 1.0)
+
+
 class ImitationEnv:
     """Holds the compiled model, the reference and the index arrays (resolved once)."""
 
@@ -95,7 +100,7 @@ class ImitationEnv:
                      metrics, info)
 
     def step(self, state: State, action: jnp.ndarray) -> State:
-        ctrl = jnp.clip((action + 1.0) * 0.5, 0.0, 1.0)
+        ctrl = excitation(action)
         data = state.data.replace(ctrl=ctrl)
         data = jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.mx, d), data)
         info = {**state.info, "step": state.info["step"] + 1}

@@ -5,12 +5,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from mjxfoot.envs.imitation import excitation
 from mjxfoot.envs.wrappers import _finite
 
 
-def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None):
+def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record: bool = False):
     """A jitted (params, key) -> (metrics, per-joint RMSE in degrees [tracked joints]).
 
+    With `record`, also the trajectory: a dict of [steps, worlds, ...] arrays, the state before
+    each control step (qpos, qvel, act), its excitation `ctrl` and `alive` (the gait analysis
+    replays it).
     `policy_fn(params, obs [B, n]) -> action [B, nu]` acts deterministically. An episode ends at
     its first fall or non-finite state; `steps` defaults to the env's episode length. Speeds and
     joint errors are averaged over the steps before the fall."""
@@ -22,25 +26,29 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None):
     def run(params, key):
         def one(carry, _):
             s, alive, ret, length, sq, speed = carry
-            nxt = step(s, policy_fn(params, s.obs))
+            action = policy_fn(params, s.obs)
+            nxt = step(s, action)
+            frame = ({"qpos": s.data.qpos, "qvel": s.data.qvel, "act": s.data.act,
+                      "ctrl": excitation(action), "alive": alive,
+                      "t0": s.info["t0"]} if record else None)
             w = alive.astype(jnp.float32)
             err = jnp.nan_to_num(tracking_error(nxt.data, nxt.info)) * w[:, None]
             vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
             alive = alive & ~nxt.terminated & jax.vmap(_finite)(nxt)
             return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sq + err**2,
-                    speed + w * vel), None
+                    speed + w * vel), frame
 
         z = jnp.zeros(worlds)
         carry = (reset(jax.random.split(key, worlds)), jnp.ones(worlds, bool), z, z,
                  jnp.zeros((worlds, len(env.tracked))), z)
-        (_, alive, ret, length, sq, speed), _ = jax.lax.scan(one, carry, None, length=steps)
+        (_, alive, ret, length, sq, speed), traj = jax.lax.scan(one, carry, None, length=steps)
         n = jnp.maximum(jnp.sum(length), 1.0)
         per_joint = jnp.rad2deg(jnp.sqrt(jnp.sum(sq, axis=0) / n))
         metrics = {"eval/episode_return": jnp.mean(ret), "eval/episode_length": jnp.mean(length),
                    "eval/fall_rate": 1.0 - jnp.mean(alive.astype(jnp.float32)),
                    "eval/forward_speed": jnp.sum(speed) / n,
                    "eval/joint_rmse_deg": jnp.mean(per_joint)}
-        return metrics, per_joint
+        return (metrics, per_joint, traj) if record else (metrics, per_joint)
 
     return jax.jit(run)
 

@@ -1,0 +1,1 @@
+"""Gait analysis: rollouts -> gait events, GRF and contact maps, strain, ZMP, energy, report."""

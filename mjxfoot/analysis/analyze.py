@@ -1,0 +1,152 @@
+"""`mjxfoot analyze`: roll out a policy (or the reference) per variant, write metrics, figures
+and a side-by-side report."""
+
+from __future__ import annotations
+
+import datetime
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from mjxfoot.analysis import human, plots, report
+from mjxfoot.analysis.contact import contact_elements
+from mjxfoot.analysis.metrics import analyze_episodes
+from mjxfoot.config_io import save_json
+
+REFERENCE = "reference"  # --policy reference: playback of the reference clip
+HEADLINE = ("gait_cycles_right", "falls", "contact_points_engaged", "peak_grf_N",
+            "forward_speed_mps", "kinetic_energy_J", "zmp_margin_m")
+
+
+def choose_engine(engine: str, variant: str) -> str:
+    """`auto`: MJX on a GPU, MuJoCo C on a CPU (MJX's flex foot is slow there); flex-native
+    exists in MuJoCo C only."""
+    if variant == "flex-native":
+        if engine == "mjx":
+            raise ValueError("flex-native runs in MuJoCo C only: use --engine c or auto")
+        return "c"
+    if engine != "auto":
+        return engine
+    import jax
+
+    return "mjx" if jax.default_backend() == "gpu" else "c"
+
+
+def episodes_for(policy, variant: str, engine: str, episodes: int, steps: int | None,
+                 seed: int, stride: int, model_dir=None, progress=None):
+    """(env, episodes) of one variant."""
+    from mjxfoot.analysis import rollouts
+    from mjxfoot.play import CEnv
+
+    if policy is None:
+        from mjxfoot.envs.config import EnvConfig
+
+        env = CEnv(EnvConfig(variant=variant), model_dir, mjx_model=False)
+        steps = steps or env.config.episode_steps
+        return env, rollouts.reference_episodes(env, episodes, steps, seed, stride, progress)
+    from mjxfoot.rl.evaluate import policy_env
+
+    if engine == "c":
+        env = policy_env(CEnv, policy, variant, model_dir, mjx_model=False)
+        steps = steps or env.config.episode_steps
+        return env, rollouts.policy_episodes_c(env, policy, episodes, steps, seed, stride,
+                                               progress)
+    return rollouts.mjx_episodes(policy, variant, episodes, steps, seed, stride, model_dir,
+                                 progress)
+
+
+def _human(metrics: dict, episodes_by: dict, mot: str, columns, subject_mass) -> tuple:
+    plates = human.load_force_plates(mot, columns)
+    bw = subject_mass * 9.81 if subject_mass else human.body_weight_from_plates(plates)
+    h = [human.stance_curves(plates.vertical[s], plates.dt, bw) for s in ("r", "l")]
+    h = {"curves": np.concatenate([x["curves"] for x in h]),
+         "stance_fraction": np.concatenate([x["stance_fraction"] for x in h])}
+    sims, out = {}, {}
+    for v, (_, eps) in episodes_by.items():
+        sim_bw = metrics[v]["body_mass_kg"] * 9.81
+        parts = [human.stance_curves(e["grf"][:, s], e.dt, sim_bw) for e in eps for s in (0, 1)]
+        sim = {"curves": np.concatenate([p["curves"] for p in parts]),
+               "stance_fraction": np.concatenate([p["stance_fraction"] for p in parts])}
+        sims[v] = sim["curves"]
+        out[v] = human.compare_stance(sim, h)
+    return out, sims, h["curves"]
+
+
+def _figures(out: Path, all_curves: dict, elements_by: dict) -> dict:
+    figs = {}
+    for v, curves in all_curves.items():
+        if "elements" not in curves:
+            continue
+        figs[f"GRF heatmap, {v}"] = plots.grf_heatmap(curves, out / f"grf_heatmap_{v}.png")
+        figs[f"plantar contact map, {v}"] = plots.contact_map(curves, out / f"contact_map_{v}.png")
+        el = elements_by[v]
+        if "strain" in curves:
+            figs[f"edge strain, {v}"] = plots.strain_map(curves, el.edges, el.rest_vertices,
+                                                         out / f"strain_{v}.png")
+    for key, ylabel, title in [
+        ("grf", "vertical GRF (N)", "vertical GRF per foot"),
+        ("heel", "normal force (N)", "heel force"), ("forefoot", "normal force (N)",
+                                                     "forefoot force"),
+        ("engaged", "contact points", "engaged contact points per foot"),
+        ("kinetic", "energy (J)", "kinetic energy"), ("potential", "energy (J)",
+                                                      "potential energy"),
+        ("speed", "m/s", "forward velocity of the centre of mass")]:
+        figs[title] = plots.overlay(all_curves, key, ylabel, title, out / f"{key}.png")
+    figs["ZMP margin"] = plots.zmp_trace(all_curves, out / "zmp_margin.png")
+    figs["joint angles vs reference"] = plots.joints(all_curves, out / "joints.png")
+    return figs
+
+
+def finite_or_none(x):
+    """NaN (no value: too few cycles, no contact) -> null, for standard JSON."""
+    if isinstance(x, dict):
+        return {k: finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [finite_or_none(v) for v in x]
+    if isinstance(x, float | np.floating) and not np.isfinite(x):
+        return None
+    return x
+
+
+def analyze(policy_path: str, variants: list[str], out_dir: str, episodes: int = 12,
+            steps: int | None = None, engine: str = "auto", seed: int = 0, stride: int = 2,
+            mot: str | None = None, mot_columns: dict | None = None,
+            subject_mass: float | None = None, plantar: str | None = None, model_dir=None,
+            progress=None) -> dict:
+    """Write metrics.json, curves_<variant>.npz, figures and report.md under `out_dir`."""
+    from mjxfoot.policy import NumpyPolicy
+
+    policy = None if policy_path == REFERENCE else NumpyPolicy.load(policy_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics, all_curves, episodes_by, elements_by, engines = {}, {}, {}, {}, {}
+    for v in variants:
+        engines[v] = choose_engine(engine, v)
+        env, eps = episodes_for(policy, v, engines[v], episodes, steps, seed, stride, model_dir,
+                                progress)
+        elements_by[v] = contact_elements(env.built)
+        metrics[v], all_curves[v] = analyze_episodes(env, eps, elements_by[v])
+        episodes_by[v] = (env, eps)
+        np.savez_compressed(out / f"curves_{v}.npz", **all_curves[v])
+    figs = _figures(out, all_curves, elements_by)
+    if mot:
+        metrics["human"], sims, h = _human(metrics, episodes_by, mot, mot_columns, subject_mass)
+        figs["stance GRF vs force plates"] = plots.stance_vs_human(sims, h, out / "human_grf.png")
+    if plantar:
+        ref = human.load_plantar_summary(plantar)
+        for v in variants:
+            bw = metrics[v]["body_mass_kg"] * 9.81
+            metrics[v]["plantar_vs_human"] = {
+                "heel_peak_bw": metrics[v].get("heel_force_early_N", {}).get("mean", np.nan) / bw,
+                "forefoot_peak_bw": metrics[v].get("forefoot_peak_N", {}).get("mean", np.nan) / bw,
+                **{f"human_{k}": x for k, x in ref.items()}}
+    first = next(iter(episodes_by.values()))[1]
+    info = {"policy": policy_path, "engines": engines, "episodes": episodes,
+            "steps": steps or next(iter(episodes_by.values()))[0].config.episode_steps,
+            "sample_hz": 1.0 / first[0].dt if first else 0.0,
+            "machine": f"{platform.machine()} {platform.node()}",
+            "date": datetime.date.today().isoformat()}
+    save_json(finite_or_none({"info": info, **metrics}), out / "metrics.json")
+    (out / "report.md").write_text(report.markdown(metrics, figs, info))
+    return {"out": str(out), "info": info, **metrics}

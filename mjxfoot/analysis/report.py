@@ -1,0 +1,104 @@
+"""The Markdown report: variants side by side, against the paper's table (PAPER.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+# The paper's numbers (12 episodes, > 70 gait cycles; mean +- SE), for the table's last columns.
+PAPER = {
+    "contact_points_engaged": ("> 50", "few (capsules)"),
+    "peak_grf_N": ("876", "1116"),
+    "forward_speed_mps": ("1.38", "1.29"),
+    "acceleration_mps2": ("9.98", "10.03"),
+    "kinetic_energy_J": ("84.0 +- 1.1", "71.5 +- 1.3"),
+    "heel_force_early_N": ("~400", "> 900"),
+    "forward_speed_cv": ("34.3 % below rigid", "-"),
+    "acceleration_cv": ("21.4 % below rigid", "-"),
+}
+
+ROWS = [
+    ("contact points engaged (stance, both feet)", "contact_points_engaged", "{:.1f}"),
+    ("peak ground reaction force (N)", "peak_grf_N", "{:.0f}"),
+    ("peak ground reaction force (BW)", "peak_grf_bw", "{:.2f}"),
+    ("mean forward velocity (m/s)", "forward_speed_mps", "{:.2f}"),
+    ("mean acceleration magnitude (m/s^2)", "acceleration_mps2", "{:.2f}"),
+    ("CV of forward velocity", "forward_speed_cv", "{:.3f}"),
+    ("CV of acceleration", "acceleration_cv", "{:.3f}"),
+    ("kinetic energy over the cycle (J)", "kinetic_energy_J", "{:.1f}"),
+    ("potential energy range per cycle (J)", "potential_energy_range_J", "{:.1f}"),
+    ("heel force peak, 0-20 % (N)", "heel_force_early_N", "{:.0f}"),
+    ("heel force peak, 80-100 % (N)", "heel_force_late_N", "{:.0f}"),
+    ("forefoot force peak (N)", "forefoot_peak_N", "{:.0f}"),
+    ("ZMP margin to the support polygon (m)", "zmp_margin_m", "{:.3f}"),
+    ("ZMP inside the support polygon (fraction)", "zmp_inside_fraction", "{:.2f}"),
+    ("gait cycle duration (s)", "cycle_duration_s", "{:.2f}"),
+    ("stance fraction", "stance_fraction", "{:.2f}"),
+    ("hip flexion RMSE vs reference (deg)", "hip_flexion_rmse_deg", "{:.1f}"),
+    ("knee angle RMSE vs reference (deg)", "knee_angle_rmse_deg", "{:.1f}"),
+    ("ankle angle RMSE vs reference (deg)", "ankle_angle_rmse_deg", "{:.1f}"),
+]
+
+
+def fmt(value, spec: str) -> str:
+    if isinstance(value, dict):
+        mean, se = value["mean"], value["se"]
+        if mean != mean:  # NaN: nothing to average
+            return "-"
+        text = spec.format(mean)
+        return text if se != se else f"{text} +- {spec.format(se)}"
+    if value is None:
+        return "-"
+    return spec.format(value) if isinstance(value, float | int) else str(value)
+
+
+def _cv_drop(metrics: dict, key: str) -> str | None:
+    if "rigid" not in metrics or "flex" not in metrics:
+        return None
+    r, f = metrics["rigid"][key]["mean"], metrics["flex"][key]["mean"]
+    return f"flex {100 * (1 - f / r):.1f} % below rigid" if r == r and f == f and r else None
+
+
+def markdown(metrics: dict, figures: dict, info: dict) -> str:
+    variants = [v for v in metrics if v != "human"]
+    lines = [f"# Gait analysis: {', '.join(variants)}", "",
+             f"Policy: `{info['policy']}`; engine: {info['engines']}; {info['episodes']} episodes "
+             f"of {info['steps']} control steps; samples at {info['sample_hz']:.0f} Hz; "
+             f"machine: {info['machine']}; {info['date']}.", "",
+             "Mean +- standard error (over episodes or gait cycles: `metrics.json` says which "
+             "and how many). Paper columns: PAPER.md.", "",
+             "| quantity | " + " | ".join(variants) + " | paper deformable | paper rigid |",
+             "| --- |" + " --- |" * (len(variants) + 2)]
+    for label, key, spec in ROWS:
+        paper = PAPER.get(key, ("", ""))
+        cells = [fmt(metrics[v].get(key), spec) for v in variants]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {paper[0]} | {paper[1]} |")
+    counts = " | ".join(f"{metrics[v]['gait_cycles_right']} / {metrics[v]['gait_cycles_both']}"
+                        for v in variants)
+    lines.append(f"| gait cycles (right / both feet) | {counts} | > 70 | > 70 |")
+    falls = " | ".join(f"{metrics[v]['falls']} / {metrics[v]['episodes']}" for v in variants)
+    lines.append(f"| falls / episodes | {falls} | | |")
+    for key in ("forward_speed_cv", "acceleration_cv"):
+        drop = _cv_drop(metrics, key)
+        if drop:
+            lines += ["", f"{key}: {drop} (paper: {PAPER[key][0]})."]
+    for v in variants:
+        peaks = metrics[v].get("forefoot_peaks_pct")
+        if peaks is not None:
+            lines.append(f"- {v}: forefoot force peaks at {peaks} % of the cycle "
+                         "(paper: flex double peak near 15 and 35 %, rigid one spike).")
+        strain = {k: metrics[v][k] for k in metrics[v] if k.startswith("strain_")}
+        if strain:
+            lines.append(f"- {v}: edge strain " + ", ".join(f"{k[7:]} {x:+.4f}"
+                                                            for k, x in strain.items()))
+    if "human" in metrics:
+        lines += ["", "## Against human force plates", "",
+                  "| quantity | " + " | ".join(variants) + " |",
+                  "| --- |" + " --- |" * len(variants)]
+        keys = [k for k in metrics["human"][variants[0]] if k != "stance_cycles_human"]
+        for k in keys:
+            lines.append(f"| {k} | " + " | ".join(fmt(metrics["human"][v].get(k), "{:.3f}")
+                                                   for v in variants) + " |")
+    lines += ["", "## Figures", ""]
+    for title, path in figures.items():
+        lines += [f"### {title}", "", f"![{title}]({Path(path).name})", ""]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,33 @@
+"""Statistics of gait signals: mean +- standard error, coefficient of variation, derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def mean_se(values) -> tuple[float, float]:
+    """Mean and standard error of the mean (sample standard deviation / sqrt(n))."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return float("nan"), float("nan")
+    se = float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
+    return float(np.mean(v)), se
+
+
+def coefficient_of_variation(signal) -> float:
+    """std / |mean| of a signal (population standard deviation), as a fraction."""
+    s = np.asarray(signal, float)
+    return float(np.std(s) / abs(np.mean(s)))
+
+
+def derivative(signal: np.ndarray, dt: float) -> np.ndarray:
+    """Central differences along axis 0 (one-sided at the ends)."""
+    return np.gradient(np.asarray(signal, float), dt, axis=0)
+
+
+def specific_force(com_acc: np.ndarray, g: float = 9.81) -> np.ndarray:
+    """|a - g_vec| [T]: what an accelerometer at the centre of mass reads (g at rest)."""
+    a = np.asarray(com_acc, float).copy()
+    a[..., 2] += g
+    return np.linalg.norm(a, axis=-1)

@@ -1,0 +1,213 @@
+"""Gait analysis: known answers on synthetic inputs, a physical ZMP check, and the report."""
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjxfoot.analysis import events, human, signals, stability, strain
+from mjxfoot.analysis.record import enable_energy
+
+
+def test_zmp_of_a_static_load_and_polygon_margins():
+    square = stability.support_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]]))
+    assert len(square) == 4  # the interior point is not a hull vertex
+    z = stability.zmp(np.array([0.3, 0.6, 0.9]), np.zeros(3), np.zeros(3), mass=60.0)
+    np.testing.assert_allclose(z, [0.3, 0.6])
+    assert stability.margin(z, square) == pytest.approx(0.3)
+    assert stability.margin(np.array([0.5, 0.5]), square) == pytest.approx(0.5)
+    assert stability.margin(np.array([1.5, 0.5]), square) == pytest.approx(-0.5)
+    assert stability.support_polygon(np.array([[0, 0], [1, 1], [2, 2]])) is None  # collinear
+    # Cart-table: accelerating forward at g with the COM 1 m up puts the ZMP 1 m behind it.
+    z = stability.zmp(np.array([0.0, 0.0, 1.0]), np.array([9.81, 0, 0]), np.zeros(3), 60.0)
+    np.testing.assert_allclose(z, [-1.0, 0.0])
+
+
+def test_gait_events_of_a_scripted_contact_sequence():
+    dt, bw = 0.01, 600.0
+    stance = np.zeros(400, bool)
+    for start in (20, 120, 220, 320):
+        stance[start:start + 60] = True  # 0.6 s stance, 0.4 s swing, 1 s cycles
+    force = np.where(stance, bw, 0.0)
+    force[150] = 0.0  # a one-sample dropout inside a stance must not split it
+    force[90] = bw  # nor a one-sample touch inside a swing start a new one
+    ev = events.gait_events(force, dt, bw)
+    np.testing.assert_array_equal(ev.heel_strikes, [20, 120, 220, 320])
+    np.testing.assert_array_equal(ev.toe_offs, [80, 180, 280, 380])
+    cycles = events.gait_cycles(ev.heel_strikes)
+    assert cycles == [(20, 120), (120, 220), (220, 320)]
+    assert events.stance_fraction(ev, 20, 120) == pytest.approx(0.6)
+    ramp = events.normalize_cycle(np.arange(400.0), 20, 120)
+    np.testing.assert_allclose(ramp, np.linspace(20, 120, 101))
+
+
+def test_coefficient_of_variation_and_mean_se_of_known_signals():
+    t = np.linspace(0, 1, 1000, endpoint=False)
+    assert signals.coefficient_of_variation(2.0 + np.sin(2 * np.pi * t)) == pytest.approx(
+        1 / np.sqrt(2) / 2, rel=1e-6)
+    mean, se = signals.mean_se([1.0, 2.0, 3.0, 4.0])
+    assert mean == 2.5 and se == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / 2)
+    at_rest = signals.specific_force(np.zeros((3, 3)))
+    np.testing.assert_allclose(at_rest, 9.81)
+
+
+def test_energy_of_a_falling_body():
+    m = mujoco.MjModel.from_xml_string("""<mujoco><option timestep="0.001"/><worldbody>
+      <body pos="0 0 10"><freejoint/><geom type="sphere" size="0.1" mass="2"/></body>
+      </worldbody></mujoco>""")
+    enable_energy(m)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    start = d.energy.copy()
+    for _ in range(1000):
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    drop = 10.0 - d.qpos[2]
+    assert d.energy[1] == pytest.approx(2 * 9.81 * drop, rel=1e-2)  # KE = m g h
+    assert d.energy[1] == pytest.approx(0.5 * 2 * d.qvel[2] ** 2, rel=1e-6)
+    assert d.energy.sum() == pytest.approx(start.sum(), rel=1e-2)
+
+
+def test_strain_of_a_stretched_edge():
+    rest = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
+    edges = np.array([[0, 1], [0, 2]])
+    moved = rest.copy()
+    moved[1, 0] = 1.1  # edge 0 stretched by 10 %
+    moved[2, 1] = 0.8  # edge 1 compressed by 20 %
+    np.testing.assert_allclose(strain.edge_strain(moved, edges, rest), [0.1, -0.2], atol=1e-12)
+
+
+def _write_mot(path, cycles=4, dt=0.005, bw=700.0):
+    """Two force plates: double-hump stance (1.2 BW peaks, 0.8 BW valley), 60 % stance."""
+    n_cycle = int(1.0 / dt)
+    t = np.arange(cycles * n_cycle) * dt
+    s = np.linspace(0, 1, int(0.6 * n_cycle), endpoint=False)
+    hump = bw * (np.sin(np.pi * s) * (1.0 + 0.2 * np.cos(2 * np.pi * (2 * s - 0.5))))
+    right = np.zeros_like(t)
+    for k in range(cycles):
+        right[k * n_cycle:k * n_cycle + len(s)] = hump
+    left = np.roll(right, n_cycle // 2)
+    rows = "\n".join(f"{a:.4f}\t{b:.3f}\t{c:.3f}" for a, b, c in zip(t, right, left, strict=True))
+    path.write_text(f"walk\nversion=1\nnRows={len(t)}\nnColumns=3\nendheader\n"
+                    f"time\tground_force_vy\t1_ground_force_vy\n{rows}\n")
+    return hump
+
+
+def test_force_plates_against_themselves_and_bad_files(tmp_path):
+    mot = tmp_path / "grf.mot"
+    hump = _write_mot(mot)
+    plates = human.load_force_plates(mot)
+    bw = human.body_weight_from_plates(plates)
+    assert bw == pytest.approx(2 * np.sum(hump) * 0.005 / 1.0, rel=0.02)  # two feet, 1 s cycles
+    curves = human.stance_curves(plates.vertical["r"], plates.dt, bw)
+    assert len(curves["curves"]) == 3
+    np.testing.assert_allclose(curves["stance_fraction"], 0.6, atol=0.02)
+    out = human.compare_stance(curves, curves)
+    assert out["stance_correlation"] == pytest.approx(1.0)
+    assert out["first_peak_bw_sim"] == out["first_peak_bw_human"]
+    assert out["valley_bw_sim"] < out["first_peak_bw_sim"]
+    bad = tmp_path / "bad.mot"
+    bad.write_text("time\tx\n0\t1\n")
+    with pytest.raises(human.HumanDataError, match="endheader"):
+        human.load_force_plates(bad)
+    with pytest.raises(human.HumanDataError, match="not found"):
+        human.load_force_plates(tmp_path / "missing.mot")
+    with pytest.raises(human.HumanDataError, match="--mot-columns"):
+        human.vertical_columns(["time", "force_vy", "other_force_vy", "third_force_vy"])
+
+
+def test_zmp_from_dynamics_matches_the_centre_of_pressure(built):
+    """While the model stands on its feet (passive, from the init pose), the ZMP computed from
+    the centre-of-mass motion and angular momentum equals the COP of the contact forces."""
+    from mjxfoot.analysis.contact import contact_elements
+    from mjxfoot.analysis.record import Sampler
+
+    b = built["rigid"]
+    m = b.model
+    enable_energy(m)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("init").id)
+    sampler = Sampler(b, contact_elements(b), stride=1)
+    for _ in range(120):
+        mujoco.mj_step(m, d)
+        sampler(m, d)
+    e = sampler.episode(False, m.opt.timestep, 0.0)
+    acc = signals.derivative(e["com_vel"], e.dt)
+    z = stability.zmp(e["com"], acc, signals.derivative(e["angmom"], e.dt),
+                      m.body_subtreemass[0])
+    f, xy = e["element_force"].astype(float), np.nan_to_num(e["element_xy"])
+    loaded = f.sum(axis=1) > 100.0
+    cop = (xy * f[..., None]).sum(axis=1)[loaded] / f.sum(axis=1, keepdims=True)[loaded]
+    assert loaded.sum() > 50
+    np.testing.assert_allclose(z[loaded][5:], cop[5:], atol=5e-3)
+
+
+@pytest.fixture(scope="module")
+def reference_report(model_dir, tmp_path_factory):
+    from mjxfoot.analysis.analyze import analyze
+
+    out = tmp_path_factory.mktemp("analysis")
+    mot = out / "grf.mot"
+    _write_mot(mot)
+    result = analyze("reference", ["rigid", "flex"], out, episodes=2, steps=120, mot=str(mot),
+                     model_dir=model_dir)
+    return out, result
+
+
+def test_report_builds_from_a_short_rollout(reference_report):
+    out, result = reference_report
+    text = (out / "report.md").read_text()
+    assert "| quantity | rigid | flex | paper deformable | paper rigid |" in text
+    assert "Against human force plates" in text
+    for name in ("grf_heatmap_rigid.png", "contact_map_flex.png", "strain_flex.png",
+                 "joints.png", "kinetic.png", "zmp_margin.png", "human_grf.png"):
+        assert (out / name).stat().st_size > 10_000, name
+        assert f"]({name})" in text
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved["rigid"]["gait_cycles_right"] >= 2
+    # The reference drives both models the same way; the mesh foot engages more points.
+    engaged = {v: saved[v]["contact_points_engaged"]["mean"] for v in ("rigid", "flex")}
+    assert engaged["flex"] > 2 * engaged["rigid"]
+    assert saved["rigid"]["knee_angle_rmse_deg"]["mean"] < 1.0  # playback follows the clip
+    assert 1.0 < saved["rigid"]["forward_speed_mps"]["mean"] < 1.5
+    assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
+        "rigid"]
+    assert -1.0 < saved["human"]["flex"]["stance_correlation"] <= 1.0
+
+
+def test_analyze_refuses_mjx_for_flex_native():
+    from mjxfoot.analysis.analyze import choose_engine
+
+    with pytest.raises(ValueError, match="MuJoCo C only"):
+        choose_engine("mjx", "flex-native")
+    assert choose_engine("auto", "flex-native") == "c"
+
+
+def test_replay_of_a_recorded_trajectory_reproduces_its_kinetics(model_dir):
+    """`replay_mjx` restarts MuJoCo C from each recorded control-step state: fed a trajectory
+    recorded from MuJoCo C itself, it must give back the same samples."""
+    from mjxfoot.analysis.rollouts import _setup, replay_mjx
+    from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.play import CEnv, reference_state
+
+    env = CEnv(EnvConfig(variant="rigid"), model_dir, mjx_model=False)
+    m, d, sampler = _setup(env, stride=1)
+    reference_state(env, m, d, 0.3)
+    rng = np.random.default_rng(0)
+    frames = {k: [] for k in ("qpos", "qvel", "act", "ctrl", "alive", "t0")}
+    for _ in range(6):
+        ctrl = rng.uniform(0, 1, m.nu)
+        for k, v in (("qpos", d.qpos), ("qvel", d.qvel), ("act", d.act), ("ctrl", ctrl),
+                     ("alive", True), ("t0", 0.3)):
+            frames[k].append(np.array(v, copy=True)[None])
+        d.ctrl[:] = ctrl
+        for _ in range(env.config.substeps):
+            mujoco.mj_step(m, d)
+            sampler(m, d)
+    original = sampler.episode(False, m.opt.timestep, 0.3)
+    (replayed,) = replay_mjx(env, {k: np.stack(v) for k, v in frames.items()}, stride=1)
+    assert replayed.length == original.length == 60 and not replayed.fell
+    assert replayed.t0 == pytest.approx(0.3)
+    for key in ("q", "grf", "com_vel", "energy", "element_force"):
+        np.testing.assert_allclose(replayed[key], original[key], rtol=1e-4, atol=1e-3)
