@@ -209,6 +209,16 @@ def cmd_analyze(args) -> dict:
                             **{v: {k: result[v].get(k) for k in HEADLINE} for v in variants}})
 
 
+def cmd_export(args) -> dict:
+    from mjxfoot.onnx_export import to_onnx
+    from mjxfoot.policy import NumpyPolicy
+
+    policy = NumpyPolicy.load(args.policy)
+    path = to_onnx(policy, args.onnx)
+    return {"policy": str(args.policy), "onnx": str(path), "obs_size": policy.obs_size,
+            "bytes": path.stat().st_size}
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -290,6 +300,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_play)
+    s = sub.add_parser("export", help="a policy export (policy.npz) as ONNX")
+    s.add_argument("--policy", required=True, help="policy.npz or a run folder")
+    s.add_argument("--onnx", required=True, help="the .onnx file to write")
+    s.set_defaults(fn=cmd_export)
     s = sub.add_parser("analyze", help="gait analysis of a policy: GRF, contact maps, strain, "
                        "ZMP, energy; report rigid vs flex")
     s.add_argument("--policy", required=True,

@@ -61,11 +61,12 @@ class NumpyPolicy:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError, zipfile.BadZipFile) as e:
-            raise PolicyFormatError(f"{path}: not a readable policy export ({e}); export one with "
-                                    "`mjxfoot export --run RUN_DIR`") from e
+            raise PolicyFormatError(f"{path}: not a readable policy export ({e}); every "
+                                    "checkpoint of `mjxfoot train` writes RUN_DIR/policy.npz"
+                                    ) from e
         if str(arrays.get("format", "")) != FORMAT:
             raise PolicyFormatError(f"{path}: format {arrays.get('format')!r}, expected {FORMAT!r}"
-                                    "; re-export it with this version of mjxfoot")
+                                    "; resume its run with this mjxfoot to rewrite it")
         return cls(arrays, json.loads(str(arrays["meta"])))
 
     def latent(self, obs, xp=np):

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjxfoot import config_io
+from mjxfoot import cli, config_io
 from mjxfoot.errors import MjxfootError
 from mjxfoot.policy import NumpyPolicy, PolicyFormatError
 from mjxfoot.rl import loop
@@ -85,6 +85,11 @@ def test_policy_export_matches_the_jax_policy(ppo_runs):
     jax_action = whole.learner.policy(ts, obs, None, deterministic=True)
     assert np.max(np.abs(policy(obs) - np.asarray(jax_action))) < 1e-5
     assert policy.group_of is not None and policy.groups == 20
+    ort = pytest.importorskip("onnxruntime")
+    assert cli.main(["export", "--policy", str(tmp / "whole"), "--onnx",
+                     str(tmp / "policy.onnx")]) == 0
+    onnx_action = ort.InferenceSession(str(tmp / "policy.onnx")).run(None, {"obs": obs})[0]
+    assert np.max(np.abs(onnx_action - np.asarray(jax_action))) < 1e-5
 
 
 def test_bad_policy_file_is_named(tmp_path):
