@@ -197,3 +197,27 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
     for variant in ("rigid", "flex-native"):
         out = play(policy, variant, episodes=1, steps=3, model_dir=model_dir)
         assert out["eval/episode_length"] >= 1 and np.isfinite(out["eval/joint_rmse_deg"])
+
+
+def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):
+    """`analyze --engine mjx`: MuJoCo C, restarted from each recorded MJX state, lands where
+    MJX did at the end of the control interval; the report builds from it."""
+    from mjxfoot.analysis.analyze import analyze
+    from mjxfoot.analysis.rollouts import mjx_trajectory, replay_mjx
+
+    tmp, _, _ = ppo_runs
+    policy = NumpyPolicy.load(tmp / "whole")
+    env, traj = mjx_trajectory(policy, "rigid", 2, 4, 0, model_dir)
+    episodes = replay_mjx(env, traj, stride=1)
+    sub = env.config.substeps
+    for w, e in enumerate(episodes):
+        alive = int(np.asarray(traj["alive"])[:, w].sum())
+        assert e.length == alive * sub
+        for k in range(alive - 1):
+            np.testing.assert_allclose(e["q"][(k + 1) * sub - 1],
+                                       traj["qpos"][k + 1, w][env.built.skeletal_qpos],
+                                       atol=5e-3)
+    result = analyze(str(tmp / "whole"), ["rigid"], tmp / "analysis", episodes=2, steps=4,
+                     engine="mjx", model_dir=model_dir)
+    assert result["info"]["engines"] == {"rigid": "mjx"}
+    assert (tmp / "analysis" / "report.md").exists()

@@ -25,6 +25,11 @@ def _band(ax, curves, label=None, color=None):
     ax.fill_between(PCT, mean - se, mean + se, alpha=0.3, color=color)
 
 
+def _legend(ax) -> None:
+    if ax.get_legend_handles_labels()[0]:  # a variant without gait cycles draws nothing
+        _legend(ax)
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=150)
@@ -89,12 +94,13 @@ def overlay(all_curves: dict, key: str, ylabel: str, title: str, path: Path) -> 
         if key in curves and len(curves[key]):
             _band(ax, curves[key], variant, COLORS.get(variant))
     ax.set(xlabel="gait cycle (%)", ylabel=ylabel, title=title)
-    ax.legend()
+    _legend(ax)
     return _save(fig, path)
 
 
 def joints(all_curves: dict, path: Path) -> Path:
-    """Hip, knee and ankle angle of each variant against the reference (mean +- SD band)."""
+    """Hip, knee and ankle angle of each variant against the reference (band: +- SD over
+    cycles, the cycle-to-cycle spread)."""
     fig, axes = plt.subplots(1, len(c.GAIT_JOINTS), figsize=(12, 3.2))
     for k, (ax, name) in enumerate(zip(axes, c.GAIT_JOINTS, strict=True)):
         ref_drawn = False
@@ -109,8 +115,8 @@ def joints(all_curves: dict, path: Path) -> Path:
             if not ref_drawn:
                 ax.plot(PCT, curves["q_ref"][:, :, k].mean(axis=0), "k--", label="reference")
                 ref_drawn = True
-        ax.set(title=f"{name}_r", xlabel="gait cycle (%)", ylabel="angle (deg)")
-    axes[0].legend()
+        ax.set(title=f"{name}_r (mean +- SD)", xlabel="gait cycle (%)", ylabel="angle (deg)")
+    _legend(axes[0])
     return _save(fig, path)
 
 
@@ -126,5 +132,5 @@ def stance_vs_human(sim: dict, human: dict, path: Path) -> Path:
         _band(ax, curves, variant, COLORS.get(variant))
     _band(ax, human, "human", "k")
     ax.set(xlabel="stance (%)", ylabel="vertical GRF (BW)", title="stance GRF vs force plates")
-    ax.legend()
+    _legend(ax)
     return _save(fig, path)

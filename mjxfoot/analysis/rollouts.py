@@ -90,6 +90,13 @@ def mjx_episodes(policy, variant: str, episodes: int, steps: int | None, seed: i
                  model_dir=None, progress=None):
     """(env, episodes): the policy's batched MJX rollout (all episodes at once, one jitted
     call), then the MuJoCo C replay for the kinetics."""
+    env, traj = mjx_trajectory(policy, variant, episodes, steps, seed, model_dir)
+    return env, replay_mjx(env, traj, stride, progress)
+
+
+def mjx_trajectory(policy, variant: str, episodes: int, steps: int | None, seed: int,
+                   model_dir=None):
+    """(env, trajectory [steps, episodes, ...] on the host) of the batched MJX rollout."""
     import jax.numpy as jnp
 
     from mjxfoot.envs.imitation import ImitationEnv
@@ -102,4 +109,4 @@ def mjx_episodes(policy, variant: str, episodes: int, steps: int | None, seed: i
     key = jax.random.PRNGKey(seed)
     compiled, _ = compile_fn(run, None, key)
     _, _, traj = jax.device_get(compiled(None, key))
-    return env, replay_mjx(env, traj, stride, progress)
+    return env, traj
