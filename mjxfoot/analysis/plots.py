@@ -27,7 +27,7 @@ def _band(ax, curves, label=None, color=None):
 
 def _legend(ax) -> None:
     if ax.get_legend_handles_labels()[0]:  # a variant without gait cycles draws nothing
-        _legend(ax)
+        ax.legend()
 
 
 def _save(fig, path: Path) -> Path:
