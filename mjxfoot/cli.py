@@ -150,7 +150,8 @@ def cmd_train(args) -> dict:
                   loop.RESUMABLE_OVERRIDES)
     run = loop.prepare(cfg, run_dir, resume=args.resume, init_from=args.init_from,
                        model_dir=args.model_dir)
-    metrics = loop.train(run, max_iterations=args.max_iterations, progress=not args.no_progress)
+    metrics = loop.train(run, max_iterations=args.max_iterations, progress=not args.no_progress,
+                         max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
     return {"run_dir": str(run_dir), "env_steps": run.env_steps,
             "iterations": int(run.ts.iteration), "train_wall_s": round(run.wall_s, 1),
             "policy": str(run_dir / "policy.npz"), "last": metrics}
@@ -278,6 +279,9 @@ def parser() -> argparse.ArgumentParser:
                    help="stage 2: start from this stage-1 run folder's latest checkpoint")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set ppo.worlds=2048 (repeatable)")
+    s.add_argument("--max-minutes", type=float, default=None,
+                   help="stop (and checkpoint) after this much wall clock, compile included: "
+                        "a chunk for a time-limited job; --resume continues")
     s.add_argument("--max-iterations", type=int, default=None,
                    help="stop after this many iterations (a chunk; --resume continues)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -221,3 +221,13 @@ def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_di
                      engine="mjx", model_dir=model_dir)
     assert result["info"]["engines"] == {"rigid": "mjx"}
     assert (tmp / "analysis" / "report.md").exists()
+
+
+def test_wall_clock_budget_ends_the_chunk_with_a_checkpoint(ppo_runs, model_dir):
+    tmp, _, _ = ppo_runs
+    run = loop.prepare(_cfg("ppo"), tmp / "part", resume=True, model_dir=model_dir)
+    start = int(run.ts.iteration)
+    loop.train(run, progress=False, max_seconds=0.0)  # the deadline passes in the first one
+    assert int(run.ts.iteration) == start + 1
+    again = loop.prepare(_cfg("ppo"), tmp / "part", resume=True, model_dir=model_dir)
+    assert int(again.ts.iteration) == start + 1

@@ -282,8 +282,10 @@ def _policy_fn(learner):
 
 
 def train(run: Run, max_iterations: int | None = None, progress: bool = True,
-          logger: MetricsLogger | None = None) -> dict:
-    """Iterate until the budget (or `max_iterations` more) is spent; returns the last metrics."""
+          logger: MetricsLogger | None = None, max_seconds: float | None = None) -> dict:
+    """Iterate until the budget (or `max_iterations` more, or `max_seconds` of wall clock from
+    this call, compile included) is spent; checkpoints at the end; returns the last metrics."""
+    deadline = None if max_seconds is None else time.perf_counter() + max_seconds
     cfg, learner = run.cfg, run.learner
     logger = logger or MetricsLogger(run.run_dir)
     env_step = wrappers.batch_step(run.env)
@@ -312,7 +314,7 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
         metrics = {**{k: float(v) for k, v in m.items()},
                    **_reward_terms(run.env_state), "perf/steps_per_s":
                    learner.steps_per_iteration / dt}
-        last = it + 1 == end_it
+        last = it + 1 == end_it or (deadline is not None and time.perf_counter() >= deadline)
         if evaluator is not None and (last or (cfg.eval_every and (it + 1) % cfg.eval_every == 0)):
             ev, _ = evaluator(run.ts, jax.random.PRNGKey(cfg.seed + it))
             metrics.update({k: float(v) for k, v in ev.items()})
@@ -325,6 +327,8 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
         if last or time.perf_counter() - last_save > cfg.checkpoint_every_s:
             save(run)
             last_save = time.perf_counter()
+        if last:
+            break
     if bar is not None:
         bar.close()
     if start_it == end_it:
