@@ -37,3 +37,9 @@ if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: w
     --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
   echo "train warm rc=$?"; tail -c 600 "$OUT/bench_train_warm.log"
 fi
+if [ "${SWEEP_S:-0}" -gt 0 ]; then  # how many vmapped runs fit, and the cost per run
+  timeout "$SWEEP_S" python3 -m mjxfoot.cli bench --sweep "${SWEEP_K:-1,4,16,64}" \
+    --worlds "${SWEEP_WORLDS:-1024}" --learners ppo --variants rigid --steps 3 \
+    --out "$OUT/bench_sweep.json" > "$OUT/bench_sweep.log" 2>&1
+  echo "sweep rc=$?"; tail -c 600 "$OUT/bench_sweep.log"
+fi

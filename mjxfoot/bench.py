@@ -131,35 +131,72 @@ def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int =
             "peak_memory_bytes": gpu_memory_bytes()}
 
 
-def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: int = 3,
-                           preset: str = "paper", seed: int = 0) -> dict:
-    """End-to-end training throughput (simulation + learning): env control steps per second of
-    the jitted training iteration, compile timed apart."""
+def _bench_learner(variant: str, learner: str, worlds: int, preset: str):
+    """(env, learner, batched env step) as `mjxfoot train` builds them, at `worlds` worlds."""
     from mjxfoot.envs import wrappers
     from mjxfoot.envs.imitation import ImitationEnv
     from mjxfoot.rl import dynsyn, loop
     from mjxfoot.rl.config import resolve
 
     cfg = resolve(preset, variant, learner, (f"{learner}.worlds={worlds}",))
-
     env = ImitationEnv(cfg.env)
     amap = dynsyn.ActionMap.dynsyn(dynsyn.grouping_for(env.built, cfg.dynsyn), cfg.dynsyn)
     agent, _ = loop.make_learner(cfg, env.obs_size, env.action_size, amap)
-    ts = agent.init(jax.random.PRNGKey(seed))
-    states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
-    step = wrappers.batch_step(env)
-    if learner == "sac":  # the buffer must hold a batch before updates mean anything
-        ts, states = agent.make_prefill(step)(ts, states)
-    iteration, compile_s = loop.compile_fn(agent.make_iteration(step), ts, states)
-    ts, states, m = iteration(ts, states)  # warm-up
+    return env, agent, wrappers.batch_step(env)
+
+
+def _time_iterations(iteration, ts, states, prefill, iterations: int) -> tuple[float, float]:
+    """(compile seconds, seconds for `iterations` iterations after a warm-up one)."""
+    from mjxfoot.rl import loop
+
+    for _ in range(prefill[1]):  # SAC: the buffer must hold a batch before updates mean anything
+        ts, states = prefill[0](ts, states)
+    compiled, compile_s = loop.compile_fn(iteration, ts, states)
+    ts, states, m = compiled(ts, states)  # warm-up
     jax.block_until_ready(m)
     t = time.perf_counter()
     for _ in range(iterations):
-        ts, states, m = iteration(ts, states)
+        ts, states, m = compiled(ts, states)
     jax.block_until_ready(m)
-    elapsed = time.perf_counter() - t
+    return compile_s, time.perf_counter() - t
+
+
+def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: int = 3,
+                           preset: str = "paper", seed: int = 0) -> dict:
+    """End-to-end training throughput (simulation + learning): env control steps per second of
+    the jitted training iteration, compile timed apart."""
+    from mjxfoot.envs import wrappers
+
+    env, agent, step = _bench_learner(variant, learner, worlds, preset)
+    ts = agent.init(jax.random.PRNGKey(seed))
+    states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
+    prefill = (agent.make_prefill(step), 1 if learner == "sac" else 0)
+    compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states, prefill,
+                                          iterations)
     spi = agent.steps_per_iteration
     return {"variant": variant, "learner": learner, "worlds": worlds, "preset": preset,
             "steps_per_iteration": spi, "iterations": iterations,
             "train_steps_per_s": spi * iterations / elapsed, "compile_s": compile_s,
             "run_s": elapsed, "peak_memory_bytes": gpu_memory_bytes()}
+
+
+def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int,
+                           iterations: int = 3, preset: str = "paper") -> dict:
+    """Throughput of `members` vmapped training runs of `worlds` worlds each (one compiled
+    function, `mjxfoot sweep`): all members' control steps per second, and per member."""
+    from mjxfoot.envs import wrappers
+    from mjxfoot.rl import sweep
+
+    env, agent, step = _bench_learner(variant, learner, worlds, preset)
+    member_list = [{"seed": s, "learning_rate": agent.config.learning_rate}
+                   for s in range(members)]
+    ts, states = sweep.init_members(agent, lambda k: wrappers.batch_reset(env, k, worlds),
+                                    member_list)
+    prefill = (sweep.batched_prefill(agent, step), 1 if learner == "sac" else 0)
+    compile_s, elapsed = _time_iterations(sweep.batched_iteration(agent, step), ts, states,
+                                          prefill, iterations)
+    total = members * agent.steps_per_iteration * iterations / elapsed
+    return {"variant": variant, "learner": learner, "members": members, "worlds": worlds,
+            "preset": preset, "train_steps_per_s": total, "per_member_steps_per_s":
+            total / members, "compile_s": compile_s, "run_s": elapsed,
+            "peak_memory_bytes": gpu_memory_bytes()}

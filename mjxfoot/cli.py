@@ -75,6 +75,21 @@ def cmd_bench(args) -> dict:
     setup_jax()
     worlds = tuple(int(w) for w in args.worlds.split(","))
     save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
+    if args.sweep:
+        from mjxfoot.bench import sweep_steps_per_second
+
+        rows = []
+        for k in (int(x) for x in args.sweep.split(",")):
+            try:
+                rows.append(sweep_steps_per_second(args.variants.split(",")[0],
+                                                   args.learners.split(",")[0], k, worlds[0],
+                                                   args.steps, args.preset))
+            except Exception as err:  # out of device memory ends the scan: that is the answer
+                rows.append({"members": k, "error": f"{type(err).__name__}: {str(err)[:300]}"})
+                save({"sweep": rows})
+                break
+            save({"sweep": rows})
+        return {"sweep": rows}
     if args.train:
         from mjxfoot.bench import train_steps_per_second
 
@@ -220,6 +235,18 @@ def cmd_export(args) -> dict:
             "bytes": path.stat().st_size}
 
 
+def cmd_sweep(args) -> dict:
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.rl import sweep
+
+    setup_jax()
+    spec = sweep.load_spec(args.file)
+    out = args.out_dir or f"runs/sweeps/{spec.name}"
+    return sweep.run_sweep(spec, out, args.model_dir,
+                           None if args.max_minutes is None else 60 * args.max_minutes,
+                           progress=not args.no_progress)
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -263,6 +290,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--train", action="store_true",
                    help="time training iterations end to end (control steps/s; --steps = "
                         "iterations)")
+    s.add_argument("--sweep", default=None, metavar="K1,K2,...",
+                   help="time K vmapped training runs (mjxfoot sweep) of --worlds worlds each, "
+                        "until the device runs out of memory")
     s.add_argument("--learners", default="ppo,sac")
     s.add_argument("--preset", choices=("tiny", "paper"), default="paper",
                    help="--train: the learner preset whose networks and batch are timed")
@@ -304,6 +334,15 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_play)
+    s = sub.add_parser("sweep", help="a hyperparameter sweep: seeds and scalars vmapped into "
+                       "one compiled run per group; resumes")
+    s.add_argument("file", help="a sweep file defining SWEEP = SweepSpec(...)")
+    s.add_argument("--out-dir", default=None, help="default runs/sweeps/<name>")
+    s.add_argument("--max-minutes", type=float, default=None,
+                   help="stop (and checkpoint) after this much wall clock; run again to resume")
+    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_sweep)
     s = sub.add_parser("export", help="a policy export (policy.npz) as ONNX")
     s.add_argument("--policy", required=True, help="policy.npz or a run folder")
     s.add_argument("--onnx", required=True, help="the .onnx file to write")

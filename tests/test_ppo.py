@@ -49,7 +49,7 @@ def test_clipped_loss_by_hand():
     adv = jnp.array([1.0, -1.0])
     tr = Transition(obs, action, old, jnp.zeros(2), jnp.zeros(2, bool), jnp.zeros(2, bool), obs,
                     jnp.zeros(2))
-    loss, m = ppo.loss((ts.actor, ts.critic), ts.norm, tr, adv, jnp.zeros(2))
+    loss, m = ppo.loss((ts.actor, ts.critic), ts, tr, adv, jnp.zeros(2))
     a = (adv - adv.mean()) / (adv.std() + 1e-8)
     r = np.exp([0.5, -0.5])
     expected = -np.mean(np.minimum(r * a, np.clip(r, 0.8, 1.2) * a))

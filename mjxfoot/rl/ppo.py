@@ -57,6 +57,8 @@ class TrainState:
     norm: RunningNorm
     key: jax.Array
     iteration: jnp.ndarray
+    hparams: dict = struct.field(default_factory=dict)
+    """Scalar hyperparameters held as arrays (a sweep vmaps over them); absent: the config's."""
 
 
 @struct.dataclass
@@ -76,8 +78,17 @@ def nonfinite_resets(state) -> jnp.ndarray:
     return metrics.get("perf/nonfinite_resets", jnp.zeros_like(state.reward))
 
 
+def scale_updates(updates, ts, base_lr: float):
+    """Adam's step is linear in the learning rate: a swept rate scales the configured one's."""
+    if "learning_rate" not in ts.hparams:
+        return updates
+    return jax.tree.map(lambda u: u * (ts.hparams["learning_rate"] / base_lr), updates)
+
+
 class PPO:
     name = "ppo"
+    SWEEPABLE = ("learning_rate", "entropy_coef", "clip", "value_coef", "gamma", "lam",
+                 "reward_scale")
 
     def __init__(self, config: PPOConfig, obs_size: int, action_size: int,
                  action_map: ActionMap | None = None, total_iterations: int = 1):
@@ -104,6 +115,10 @@ class PPO:
         return self.config.worlds * self.config.unroll
 
     prefill_iterations = 0
+
+    def hp(self, ts: TrainState, name: str):
+        """A scalar hyperparameter: the state's (a sweep member's) or the config's."""
+        return ts.hparams.get(name, getattr(self.config, name))
 
     def amplitude(self, ts: TrainState):
         return self.action_map.amplitude(ts.iteration * self.steps_per_iteration)
@@ -137,28 +152,28 @@ class PPO:
 
         return jax.lax.scan(one, env_state, jax.random.split(key, self.config.unroll))
 
-    def loss(self, params, norm: RunningNorm, batch: Transition, advantages, targets):
+    def loss(self, params, ts: TrainState, batch: Transition, advantages, targets):
         """Clipped surrogate + value loss - entropy bonus; returns (loss, metrics)."""
-        cfg = self.config
+        norm, clip = ts.norm, self.hp(ts, "clip")
         actor, critic = params
         mean, log_std = self.actor.apply(actor, norm(batch.obs))
         ratio = jnp.exp(gaussian_log_prob(batch.action, mean, log_std) - batch.log_prob)
         adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv)
+        surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip, 1 + clip) * adv)
         value = self.critic.apply(critic, norm(batch.obs))[..., 0]
         value_loss = 0.5 * jnp.mean((value - targets) ** 2)
         entropy = jnp.mean(gaussian_entropy(log_std))
-        total = -jnp.mean(surrogate) + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+        total = (-jnp.mean(surrogate) + self.hp(ts, "value_coef") * value_loss
+                 - self.hp(ts, "entropy_coef") * entropy)
         return total, {"train/policy_loss": -jnp.mean(surrogate), "train/value_loss": value_loss,
                        "train/entropy": entropy,
-                       "train/clip_fraction": jnp.mean(jnp.abs(ratio - 1) > cfg.clip)}
+                       "train/clip_fraction": jnp.mean(jnp.abs(ratio - 1) > clip)}
 
     def advantages(self, ts: TrainState, traj: Transition):
         values = self.critic.apply(ts.critic, ts.norm(traj.obs))[..., 0]
         next_values = self.critic.apply(ts.critic, ts.norm(traj.next_obs))[..., 0]
-        cfg = self.config
-        return gae(cfg.reward_scale * traj.reward, values, next_values, traj.terminated,
-                   traj.ended, cfg.gamma, cfg.lam)
+        return gae(self.hp(ts, "reward_scale") * traj.reward, values, next_values,
+                   traj.terminated, traj.ended, self.hp(ts, "gamma"), self.hp(ts, "lam"))
 
     def update(self, ts: TrainState, traj: Transition, advantages, targets, key):
         """Epochs of shuffled minibatch steps over the flattened [T * B] batch."""
@@ -171,8 +186,9 @@ class PPO:
         def minibatch(carry, idx):
             params, opt_state = carry
             batch, adv, tgt = jax.tree.map(lambda x: x[idx], flat)
-            (_, metrics), grads = grad_fn(params, ts.norm, batch, adv, tgt)
+            (_, metrics), grads = grad_fn(params, ts, batch, adv, tgt)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            updates = scale_updates(updates, ts, cfg.learning_rate)
             return (optax.apply_updates(params, updates), opt_state), metrics
 
         def epoch(carry, k):

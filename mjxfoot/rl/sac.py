@@ -18,7 +18,7 @@ from flax import struct
 from mjxfoot.rl.dynsyn import ActionMap
 from mjxfoot.rl.networks import QNetwork, SquashedGaussianActor, squashed_log_prob
 from mjxfoot.rl.normalize import RunningNorm
-from mjxfoot.rl.ppo import nonfinite_resets
+from mjxfoot.rl.ppo import nonfinite_resets, scale_updates
 from mjxfoot.rl.replay import ReplayBuffer
 
 
@@ -72,10 +72,13 @@ class SACState:
     replay: ReplayBuffer
     key: jax.Array
     iteration: jnp.ndarray
+    hparams: dict = struct.field(default_factory=dict)
+    """Scalar hyperparameters held as arrays (a sweep vmaps over them); absent: the config's."""
 
 
 class SAC:
     name = "sac"
+    SWEEPABLE = ("learning_rate", "gamma", "tau", "reward_scale")
 
     def __init__(self, config: SACConfig, obs_size: int, action_size: int,
                  action_map: ActionMap | None = None, total_iterations: int = 1):
@@ -112,6 +115,10 @@ class SAC:
                         ReplayBuffer.create(self.config.buffer_size, example), key,
                         jnp.zeros((), jnp.int32))
 
+    def hp(self, ts: SACState, name: str):
+        """A scalar hyperparameter: the state's (a sweep member's) or the config's."""
+        return ts.hparams.get(name, getattr(self.config, name))
+
     def amplitude(self, ts: SACState):
         return self.action_map.amplitude(ts.iteration * self.steps_per_iteration)
 
@@ -133,12 +140,11 @@ class SAC:
         return jnp.stack([self.critic.apply(p, obs, action) for p in q_params])
 
     def critic_loss(self, q_params, ts: SACState, batch: dict, key):
-        cfg = self.config
         alpha = jnp.exp(ts.log_alpha)
         next_a, next_logp = self.sample(ts.actor, ts.norm, batch["next_obs"], key)
         next_q = jnp.min(self._q(ts.q_target, ts.norm(batch["next_obs"]), next_a), axis=0)
-        target = cfg.reward_scale * batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * (
-            next_q - alpha * next_logp)
+        target = self.hp(ts, "reward_scale") * batch["reward"] + self.hp(ts, "gamma") * (
+            1.0 - batch["terminated"]) * (next_q - alpha * next_logp)
         q = self._q(q_params, ts.norm(batch["obs"]), batch["action"])
         loss = 0.5 * jnp.sum(jnp.mean((q - jax.lax.stop_gradient(target)) ** 2, axis=1))
         return loss, {"train/q_loss": loss, "train/q_mean": jnp.mean(q)}
@@ -160,13 +166,16 @@ class SAC:
         batch = ts.replay.sample(k_batch, self.config.batch_size)
         (_, mq), gq = jax.value_and_grad(self.critic_loss, has_aux=True)(ts.q, ts, batch, k_q)
         upd, q_opt = self.optimizer.update(gq, ts.q_opt, ts.q)
+        upd = scale_updates(upd, ts, self.config.learning_rate)
         ts = ts.replace(q=optax.apply_updates(ts.q, upd), q_opt=q_opt)
         (_, mpi), ga = jax.value_and_grad(self.actor_loss, has_aux=True)(ts.actor, ts, batch, k_pi)
         upd, actor_opt = self.optimizer.update(ga, ts.actor_opt, ts.actor)
+        upd = scale_updates(upd, ts, self.config.learning_rate)
         ts = ts.replace(actor=optax.apply_updates(ts.actor, upd), actor_opt=actor_opt)
         g_alpha = jax.grad(self.alpha_loss)(ts.log_alpha, mpi["train/entropy"])
         upd, alpha_opt = self.alpha_optimizer.update(g_alpha, ts.alpha_opt, ts.log_alpha)
-        tau = self.config.tau
+        upd = scale_updates(upd, ts, self.config.learning_rate)
+        tau = self.hp(ts, "tau")
         q_target = jax.tree.map(lambda t, s: (1 - tau) * t + tau * s, ts.q_target, ts.q)
         ts = ts.replace(log_alpha=optax.apply_updates(ts.log_alpha, upd), alpha_opt=alpha_opt,
                         q_target=q_target)

@@ -1,0 +1,90 @@
+"""Sweeps: every vmapped member trains exactly as a single run with its seed and settings."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+from test_ppo import _point_env
+
+from mjxfoot.config_io import ConfigError
+from mjxfoot.rl import sweep
+from mjxfoot.rl.ppo import PPO, PPOConfig
+from mjxfoot.rl.sac import SAC, SACConfig
+
+
+def _single(learner_cls, cfg, member, reset, step, iterations):
+    learner = learner_cls(dataclasses.replace(cfg, **{k: v for k, v in member.items()
+                                                       if k != "seed"}), 2, 2)
+    key_learner, key_env = jax.random.split(jax.random.PRNGKey(member["seed"]))
+    ts, env_state = learner.init(key_learner), reset(key_env)
+    if learner.name == "sac":
+        prefill = learner.make_prefill(step)
+        for _ in range(learner.prefill_iterations):
+            ts, env_state = prefill(ts, env_state)
+    iteration = learner.make_iteration(step)
+    for _ in range(iterations):
+        ts, env_state, metrics = iteration(ts, env_state)
+    return ts, metrics
+
+
+def _batched(learner, member_list, reset, step, iterations):
+    ts, env_state = sweep.init_members(learner, reset, member_list)
+    if learner.name == "sac":
+        prefill = sweep.batched_prefill(learner, step)
+        for _ in range(learner.prefill_iterations):
+            ts, env_state = prefill(ts, env_state)
+    iteration = sweep.batched_iteration(learner, step)
+    for _ in range(iterations):
+        ts, env_state, metrics = iteration(ts, env_state)
+    return ts, metrics
+
+
+@pytest.mark.parametrize("learner_cls,cfg,grid", [
+    (PPO, PPOConfig.tiny(learning_rate=1e-3),
+     {"learning_rate": (1e-3, 4e-3), "entropy_coef": (0.0, 0.01)}),
+    (SAC, SACConfig.tiny(worlds=4, unroll=2, batch_size=16, learning_starts=16,
+                         buffer_size=128), {"learning_rate": (5e-4, 2e-3), "tau": (0.01,)}),
+])
+def test_vmapped_members_equal_single_runs(learner_cls, cfg, grid):
+    spec = sweep.SweepSpec(name="t", learner=learner_cls.name, seeds=(0, 1), grid=grid)
+    member_list = sweep.members(spec)
+    assert len(member_list) == 2 * np.prod([len(v) for v in grid.values()])
+    reset, step = _point_env(cfg.worlds)
+    base = learner_cls(cfg, 2, 2)
+    ts, metrics = _batched(base, member_list, reset, step, iterations=3)
+    for k, member in enumerate(member_list):
+        single, single_metrics = _single(learner_cls, cfg, member, reset, step, 3)
+        for a, b in zip(jax.tree.leaves(single.actor), jax.tree.leaves(ts.actor), strict=True):
+            np.testing.assert_allclose(b[k], a, rtol=2e-4, atol=2e-6)
+        assert float(metrics["train/reward_per_step"][k]) == pytest.approx(
+            float(single_metrics["train/reward_per_step"]), rel=1e-4, abs=1e-6)
+    # different settings really train differently
+    lr = [m["learning_rate"] for m in member_list]
+    first, other = 0, lr.index(max(lr))
+    assert not np.allclose(jax.tree.leaves(ts.actor)[0][first],
+                           jax.tree.leaves(ts.actor)[0][other])
+
+
+def test_sweep_file_errors_and_results_table(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        sweep.load_spec(tmp_path / "missing.py")
+    empty = tmp_path / "empty.py"
+    empty.write_text("x = 1\n")
+    with pytest.raises(ConfigError, match="SWEEP = SweepSpec"):
+        sweep.load_spec(empty)
+    broken = tmp_path / "broken.py"
+    broken.write_text("SWEEP = undefined_name\n")
+    with pytest.raises(ConfigError, match="NameError"):
+        sweep.load_spec(broken)
+    spec = sweep.SweepSpec(name="t", grid={"actor_hidden": (1,)})
+    with pytest.raises(ConfigError, match="groups"):
+        sweep.check_grid(spec, PPO(PPOConfig.tiny(), 2, 2))
+    rows = [{"seed": s, "learning_rate": lr, "final_reward_per_step": lr * 10 + s}
+            for lr in (0.1, 0.2) for s in (0, 1)]
+    stats = sweep.by_setting(rows, "final_reward_per_step")
+    assert stats[(("learning_rate", 0.1),)][0] == pytest.approx(1.5)
+    assert "learning_rate=0.2 | 2.5 +- 0.5" in sweep.table(rows)
+    sweep.write_results(tmp_path, {"group0: base": rows}, spec)
+    assert (tmp_path / "results.png").stat().st_size > 5000
+    assert "## group0: base" in (tmp_path / "results.md").read_text()
