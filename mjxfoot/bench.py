@@ -170,7 +170,7 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
     env, agent, step = _bench_learner(variant, learner, worlds, preset)
     ts = agent.init(jax.random.PRNGKey(seed))
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
-    prefill = (agent.make_prefill(step), 1 if learner == "sac" else 0)
+    prefill = (agent.make_prefill(step), 1) if learner == "sac" else (None, 0)
     compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states, prefill,
                                           iterations)
     spi = agent.steps_per_iteration
@@ -192,7 +192,7 @@ def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int
                    for s in range(members)]
     ts, states = sweep.init_members(agent, lambda k: wrappers.batch_reset(env, k, worlds),
                                     member_list)
-    prefill = (sweep.batched_prefill(agent, step), 1 if learner == "sac" else 0)
+    prefill = (sweep.batched_prefill(agent, step), 1) if learner == "sac" else (None, 0)
     compile_s, elapsed = _time_iterations(sweep.batched_iteration(agent, step), ts, states,
                                           prefill, iterations)
     total = members * agent.steps_per_iteration * iterations / elapsed

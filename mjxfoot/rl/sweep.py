@@ -137,7 +137,8 @@ def plot(results: dict, path: Path) -> Path:
 
     panels = [("final_reward_per_step", "final reward per step"),
               ("eval/joint_rmse_deg", "tracking error (deg)")]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    n = sum(len(by_setting(rows, panels[0][0])) for rows in results.values())
+    fig, axes = plt.subplots(1, 2, figsize=(14, 1.5 + 0.35 * n), sharey=True)
     for ax, (metric, title) in zip(axes, panels, strict=True):
         labels, means, ses = [], [], []
         for group, rows in results.items():
@@ -149,7 +150,7 @@ def plot(results: dict, path: Path) -> Path:
                 ses.append(se if se == se else 0.0)
         ax.barh(range(len(means)), means, xerr=ses, color="tab:blue")
         ax.set_yticks(range(len(means)), labels, fontsize=7)
-        ax.set(title=title + " (mean +- SE over seeds)")
+        ax.set(title=title, xlabel="mean +- SE over seeds")
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)
@@ -163,6 +164,14 @@ def write_results(out: Path, results: dict, spec: SweepSpec) -> None:
         text += [f"## {group}", "", table(rows), ""]
     (out / "results.md").write_text("\n".join(text))
     plot(results, out / "results.png")
+
+
+def _truncate_log(path: Path, iteration: int) -> None:
+    """Drop rows logged after the checkpoint a resumed group restarts from (a killed run)."""
+    if path.exists():
+        rows = [x for x in path.read_text().splitlines()
+                if json.loads(x)["iteration"] <= iteration]
+        path.write_text("".join(r + "\n" for r in rows))
 
 
 def log_line(path: Path, iteration: int, metrics: dict, wall_s: float) -> None:
@@ -215,6 +224,7 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
     iteration, compile_s = loop.compile_fn(batched_iteration(learner, step), ts, env_state)
     log = gdir / "sweep_metrics.jsonl"
     start, wall = int(ts.iteration[0]), float(counters["wall_s"])
+    _truncate_log(log, start)
     bar = tqdm(total=run.total_iterations, initial=start, desc=f"{spec.name} group {index} "
                f"({len(member_list)} runs)", unit="it", disable=not progress)
     last_save = now()
