@@ -16,7 +16,7 @@ POLICY ?= $(RUNS)/flex
 VARIANTS ?= rigid,flex
 
 .PHONY: setup test validate bench foot-mesh lint doctor train-rigid train-flex train-flex-scratch \
-	analyze
+	analyze notebooks
 
 setup:
 	$(PY) -m venv $(VENV)
@@ -47,6 +47,9 @@ train-flex-scratch:
 
 analyze:
 	$(BIN)/mjxfoot analyze --policy $(POLICY) --variant $(VARIANTS) --out-dir out/analysis $(ARGS)
+
+notebooks:
+	$(BIN)/python experiments/notebooks/execute.py
 
 doctor:
 	$(BIN)/mjxfoot doctor --out out/doctor.json
