@@ -149,9 +149,10 @@ def cmd_retarget(args) -> dict:
 def cmd_train(args) -> dict:
     from mjxfoot import config_io
     from mjxfoot.jax_setup import setup_jax
-    from mjxfoot.rl import loop
+    from mjxfoot.rl import loop, sharding
     from mjxfoot.rl.config import resolve
 
+    sharding.initialize()  # a multi-host run joins its coordinator before touching a device
     setup_jax()
     if args.preset == "auto":
         import jax

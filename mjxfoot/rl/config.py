@@ -33,6 +33,8 @@ class TrainConfig:
     eval_worlds: int = 64
     """Worlds of each evaluation (0: no evaluation)."""
     log_every: int = 1
+    devices: int = 0
+    """Devices the worlds are split over (0: every device JAX sees; `mjxfoot.rl.sharding`)."""
 
     @classmethod
     def tiny(cls, **kw) -> TrainConfig:

@@ -23,7 +23,7 @@ from mjxfoot import config_io
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
-from mjxfoot.rl import dynsyn
+from mjxfoot.rl import dynsyn, sharding
 from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
 from mjxfoot.rl.config import TrainConfig
 from mjxfoot.rl.evaluate import make_evaluator
@@ -35,7 +35,7 @@ from mjxfoot.rl.sac import SAC
 REPO = Path(__file__).resolve().parents[2]
 # What a resumed run may change; anything else would make it a different run.
 RESUMABLE_OVERRIDES = ("total_steps", "checkpoint_every_s", "keep_checkpoints", "eval_every",
-                       "eval_worlds", "log_every")
+                       "eval_worlds", "log_every", "devices")
 
 
 def code_version() -> str:
@@ -135,6 +135,9 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         _restore(run, saved_meta)
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
+    mesh = sharding.world_mesh(cfg.devices)
+    if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
+        run.ts, run.env_state = sharding.place(run.ts, run.env_state, mesh, worlds)
     config_io.save_json(config_io.to_dict(cfg), run_dir / "config.json")
     return run
 
