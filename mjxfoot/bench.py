@@ -162,20 +162,24 @@ def _time_iterations(iteration, ts, states, prefill, iterations: int) -> tuple[f
 
 
 def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: int = 3,
-                           preset: str = "paper", seed: int = 0) -> dict:
+                           preset: str = "paper", seed: int = 0, devices: int = 1) -> dict:
     """End-to-end training throughput (simulation + learning): env control steps per second of
-    the jitted training iteration, compile timed apart."""
+    the jitted training iteration, compile timed apart; `devices` > 1 splits the worlds over
+    that many devices (`mjxfoot.rl.sharding`, as `mjxfoot train` does)."""
     from mjxfoot.envs import wrappers
+    from mjxfoot.rl import sharding
 
     env, agent, step = _bench_learner(variant, learner, worlds, preset)
     ts = agent.init(jax.random.PRNGKey(seed))
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
+    if devices > 1:
+        ts, states = sharding.place(ts, states, sharding.world_mesh(devices), worlds)
     prefill = (agent.make_prefill(step), 1) if learner == "sac" else (None, 0)
     compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states, prefill,
                                           iterations)
     spi = agent.steps_per_iteration
     return {"variant": variant, "learner": learner, "worlds": worlds, "preset": preset,
-            "steps_per_iteration": spi, "iterations": iterations,
+            "devices": devices, "steps_per_iteration": spi, "iterations": iterations,
             "train_steps_per_s": spi * iterations / elapsed, "compile_s": compile_s,
             "run_s": elapsed, "peak_memory_bytes": gpu_memory_bytes()}
 

@@ -97,9 +97,10 @@ def cmd_bench(args) -> dict:
         for learner in args.learners.split(","):
             for variant in args.variants.split(","):
                 for n in worlds:
-                    rows.append(train_steps_per_second(variant, learner, n, args.steps,
-                                                       args.preset))
-                    save({"train": rows})
+                    for k in (int(x) for x in args.devices.split(",")):
+                        rows.append(train_steps_per_second(variant, learner, n * k, args.steps,
+                                                           args.preset, devices=k))
+                        save({"train": rows})
         return {"train": rows}
     if args.env:
         from mjxfoot.bench import env_steps_per_second
@@ -294,6 +295,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep", default=None, metavar="K1,K2,...",
                    help="time K vmapped training runs (mjxfoot sweep) of --worlds worlds each, "
                         "until the device runs out of memory")
+    s.add_argument("--devices", default="1",
+                   help="--train: device counts to time (worlds scale with them: weak scaling), "
+                        "e.g. 1,2,4,8 on a multi-GPU node")
     s.add_argument("--learners", default="ppo,sac")
     s.add_argument("--preset", choices=("tiny", "paper"), default="paper",
                    help="--train: the learner preset whose networks and batch are timed")
