@@ -10,12 +10,16 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxca
 [ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
 OUT=${OUT:-/tmp/out}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
-[ "${RIGID_S:-200}" -gt 0 ] && timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
-  --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
-echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
-[ "${FLEX_S:-330}" -gt 0 ] && timeout "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
-  --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
-echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
+if [ "${RIGID_S:-200}" -gt 0 ]; then
+  timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
+    --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
+  echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
+fi
+if [ "${FLEX_S:-330}" -gt 0 ]; then
+  timeout "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
+    --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
+  echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
+fi
 if [ "${ENV_S:-0}" -gt 0 ]; then
   timeout "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
     --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env.json" > "$OUT/bench_env.log" 2>&1

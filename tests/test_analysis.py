@@ -123,9 +123,8 @@ def test_zmp_from_dynamics_matches_the_centre_of_pressure(built):
     from mjxfoot.analysis.contact import contact_elements
     from mjxfoot.analysis.record import Sampler
 
-    b = built["rigid"]
+    b = built["rigid"]  # shared by the session: left unchanged (MJX rejects the energy flag)
     m = b.model
-    enable_energy(m)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("init").id)
     sampler = Sampler(b, contact_elements(b), stride=1)
