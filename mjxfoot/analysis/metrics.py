@@ -8,7 +8,6 @@ Right-foot gait cycles serve whole-body quantities; foot quantities use both fee
 
 from __future__ import annotations
 
-import jax
 import numpy as np
 from scipy.signal import find_peaks
 
@@ -17,7 +16,7 @@ from mjxfoot.analysis import events as ev
 from mjxfoot.analysis import signals, stability
 from mjxfoot.analysis.contact import ENGAGED_N, REGION_EDGES, ContactElements
 from mjxfoot.analysis.record import Episode
-from mjxfoot.envs.reference import lookup
+from mjxfoot.envs.reference import lookup_many
 
 G = 9.81
 
@@ -52,7 +51,7 @@ def _zmp_margins(e: Episode, mass: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _reference_q(env, e: Episode) -> np.ndarray:
-    return np.asarray(jax.vmap(lambda t: lookup(env.ref, t))(e.t0 + e["t"])[0])
+    return lookup_many(env.ref, e.t0 + e["t"])[0]
 
 
 def _cycle_stack(items) -> np.ndarray:

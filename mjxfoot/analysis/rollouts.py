@@ -9,7 +9,7 @@ import numpy as np
 from mjxfoot import constants as c
 from mjxfoot.analysis.contact import contact_elements
 from mjxfoot.analysis.record import Episode, Sampler, enable_energy
-from mjxfoot.envs.reference import lookup
+from mjxfoot.envs.reference import lookup_many
 from mjxfoot.play import _episode, reference_state
 
 
@@ -49,7 +49,7 @@ def reference_episodes(env, episodes: int, steps: int, seed: int = 0, stride: in
     out = []
     for t0 in _start_times(env, episodes, seed):
         times = t0 + dt * np.arange(n)
-        q_ref, v_ref = map(np.asarray, jax.vmap(lambda t: lookup(env.ref, t))(times))
+        q_ref, v_ref = lookup_many(env.ref, times)
         reference_state(env, m, d, float(t0))
         for k in range(n):
             d.qpos[q_ix], d.qvel[v_ix] = q_ref[k, keep], v_ref[k, keep]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
@@ -48,6 +49,12 @@ def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     q = (1 - w) * ref.qpos[i0] + w * (ref.qpos[i1] + wrap * ref.advance) + loops * ref.advance
     v = (1 - w) * ref.qvel[i0] + w * ref.qvel[i1]
     return q, v
+
+
+def lookup_many(ref: Reference, times) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos [T, n], qvel [T, n]) at each of `times` [T], as NumPy arrays (host-side use)."""
+    q, v = jax.vmap(lambda t: lookup(ref, t))(jnp.asarray(times))
+    return np.asarray(q), np.asarray(v)
 
 
 def phase(ref: Reference, t: jnp.ndarray) -> jnp.ndarray:
