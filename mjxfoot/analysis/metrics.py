@@ -39,9 +39,9 @@ def _cycles(episodes: list[Episode], body_weight: float) -> list[dict]:
     return out
 
 
-def _zmp_margins(e: Episode, mass: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZMP [T, 2] and its margin [T] to the support polygon of the engaged elements."""
-    acc = signals.derivative(e["com_vel"], e.dt)
+def _zmp_margins(e: Episode, acc: np.ndarray, mass: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZMP [T, 2] and its margin [T] to the support polygon of the engaged elements
+    (`acc`: the centre of mass's acceleration [T, 3])."""
     z = stability.zmp(e["com"], acc, signals.derivative(e["angmom"], e.dt), mass)
     margins = np.full(len(z), np.nan)
     for k in range(len(z)):
@@ -71,9 +71,10 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                               "margin", "inside", "rmse")}
     durations, stance, toe_off_pct = [], [], []
     for e, sides in zip(episodes, cyc, strict=True):
-        z, margins = _zmp_margins(e, mass)
+        com_acc = signals.derivative(e["com_vel"], e.dt)
+        z, margins = _zmp_margins(e, com_acc, mass)
         q_ref = _reference_q(env, e)
-        acc = signals.specific_force(signals.derivative(e["com_vel"], e.dt))
+        acc = signals.specific_force(com_acc)
         per_ep["peak_grf"].append(float(e["grf"].max()) if e.length else np.nan)
         per_ep["speed"].append(float(np.mean(e["com_vel"][:, 0])))
         per_ep["speed_cv"].append(signals.coefficient_of_variation(e["com_vel"][:, 0]))

@@ -181,10 +181,6 @@ def log_line(path: Path, iteration: int, metrics: dict, wall_s: float) -> None:
         f.write(json.dumps(row) + "\n")
 
 
-def now() -> float:
-    return time.perf_counter()
-
-
 EVAL_WORLDS = 16  # per member, when the config evaluates none during training
 
 
@@ -227,19 +223,20 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
     _truncate_log(log, start)
     bar = tqdm(total=run.total_iterations, initial=start, desc=f"{spec.name} group {index} "
                f"({len(member_list)} runs)", unit="it", disable=not progress)
-    last_save = now()
+    last_save = time.perf_counter()
     for it in range(start, run.total_iterations):
-        t = now()
+        t = time.perf_counter()
         ts, env_state, metrics = iteration(ts, env_state)
         metrics = jax.device_get(metrics)
-        wall += now() - t
+        wall += time.perf_counter() - t
         log_line(log, it + 1, metrics, wall)
         bar.update(1)
-        cut = deadline is not None and now() >= deadline
-        if cut or now() - last_save > cfg.checkpoint_every_s or it + 1 == run.total_iterations:
+        cut = deadline is not None and time.perf_counter() >= deadline
+        due = time.perf_counter() - last_save > cfg.checkpoint_every_s
+        if cut or due or it + 1 == run.total_iterations:
             ckpt.save(it + 1, ts, env_state, {"wall_s": np.asarray(wall)},
                       {"sweep": spec.name, "group": index, "members": member_list})
-            last_save = now()
+            last_save = time.perf_counter()
         if cut and it + 1 < run.total_iterations:
             bar.close()
             return None
@@ -274,7 +271,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, model_dir=None,
     if saved.exists() and json.loads(saved.read_text()) != json.loads(json.dumps(doc)):
         raise ConfigError(f"{out} holds another sweep ({saved}); choose a new --out-dir")
     save_json(doc, saved)
-    deadline = None if max_seconds is None else now() + max_seconds
+    deadline = None if max_seconds is None else time.perf_counter() + max_seconds
     results = {}
     for index in range(len(spec.groups)):
         rows = run_group(spec, index, out, model_dir, deadline, progress)
