@@ -10,6 +10,14 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxca
 [ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
 OUT=${OUT:-/tmp/out}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
+if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settings / precision
+  for v in ${PROFILE_VARIANTS:-rigid}; do
+    timeout "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
+      --worlds "${PROFILE_WORLDS:-8192}" --steps 50 --out "$OUT/profile_$v.json" \
+      > "$OUT/profile_$v.log" 2>&1
+    echo "profile $v rc=$?"; tail -c 600 "$OUT/profile_$v.log"
+  done
+fi
 if [ "${RIGID_S:-200}" -gt 0 ]; then
   timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
     --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1

@@ -102,6 +102,8 @@ def cmd_bench(args) -> dict:
                                                            args.preset, devices=k))
                         save({"train": rows})
         return {"train": rows}
+    if args.profile:
+        return _bench_profile(args, worlds, save)
     if args.env:
         from mjxfoot.bench import env_steps_per_second
 
@@ -112,6 +114,25 @@ def cmd_bench(args) -> dict:
                 save({"env": rows})
         return {"env": rows}
     return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")), save)
+
+
+def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
+    """Per-stage step times at each world count, then the solver-settings scan at the first."""
+    from mjxfoot import step_profile as sp
+    from mjxfoot.model.build import build
+
+    result = {"stages": [], "settings": {}}
+    for variant in args.variants.split(","):
+        built = build(variant)
+        for n in worlds:
+            result["stages"].append(sp.stage_times(built, n))
+            save(result)
+    for variant in args.variants.split(","):
+        def keep(rows, variant=variant):
+            result["settings"][variant] = rows
+            save(result)
+        sp.settings_times(variant, worlds[0], args.steps, save=keep)
+    return result
 
 
 def _write_quiet(result: dict, out: str) -> None:
@@ -292,6 +313,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--train", action="store_true",
                    help="time training iterations end to end (control steps/s; --steps = "
                         "iterations)")
+    s.add_argument("--profile", action="store_true",
+                   help="time each stage of the physics step, then the step under solver "
+                        "settings and matmul precision (mjxfoot.step_profile)")
     s.add_argument("--sweep", default=None, metavar="K1,K2,...",
                    help="time K vmapped training runs (mjxfoot sweep) of --worlds worlds each, "
                         "until the device runs out of memory")

@@ -1,0 +1,138 @@
+"""Where an MJX physics step spends its time, and what solver settings buy (`mjxfoot bench
+--profile`).
+
+`stage_times` times each stage of `mjx.step` (kinematics, tendons, collision, constraint
+assembly, solver, ...) as its own jitted, vmapped call over a batch of worlds, each fed the data
+the stages before it produce. A stage returns only the fields it changes, so the timing is its
+compute plus writing its outputs, as inside the fused step (the sum over stages is reported
+beside the whole step's time). `settings_times` times the whole step under solver settings and
+matmul precision, each with the final states checked finite, so a faster setting that diverges
+shows as such.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjxfoot.mjx_import import mjx
+from mjxfoot.model import musculoskeletal as ms
+from mjxfoot.model.build import BuiltModel, build, to_mjx
+
+
+def _stages():
+    """(name, fn(m, d) -> d) in the order `mjx.step` (Euler) calls them."""
+    from mujoco.mjx._src import collision_driver, constraint, forward, smooth, solver
+
+    return [
+        ("kinematics", smooth.kinematics), ("com_pos", smooth.com_pos),
+        ("tendon", smooth.tendon), ("crb", smooth.crb),
+        ("tendon_armature", smooth.tendon_armature), ("factor_m", smooth.factor_m),
+        ("collision", collision_driver.collision),
+        ("make_constraint", constraint.make_constraint),
+        ("transmission", smooth.transmission), ("fwd_velocity", forward.fwd_velocity),
+        ("fwd_actuation", forward.fwd_actuation),
+        ("fwd_acceleration", forward.fwd_acceleration), ("solve", solver.solve),
+        ("euler", forward.euler),
+    ]
+
+
+def settled_batch(built: BuiltModel, mx, worlds: int, steps: int = 25, seed: int = 0):
+    """`worlds` states `steps` physics steps after `init` under random activations (so contacts
+    and tendon paths are as in use, not as at the keyframe)."""
+    q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(seed), worlds)
+
+    def one(k):
+        d = mjx.make_data(mx).replace(qpos=q0, ctrl=jax.random.uniform(k, (built.model.nu,)))
+        return jax.lax.fori_loop(0, steps, lambda _, x: mjx.step(mx, x), d)
+
+    return jax.jit(jax.vmap(one))(keys)
+
+
+def _changed_only(fn, mx):
+    """vmapped `fn(mx, d)` returning only the leaves it replaced (unchanged fields pass through
+    the trace as the very same tracers)."""
+    def run(d):
+        out = fn(mx, d)
+        return [o for o, i in zip(jax.tree.leaves(out), jax.tree.leaves(d)) if o is not i]
+    return jax.jit(jax.vmap(run))
+
+
+def _time(f, arg, reps: int):
+    """(first-call seconds, mean seconds of `reps` further calls, last output)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(arg))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        out = f(arg)
+    jax.block_until_ready(out)
+    return first, (time.perf_counter() - t0) / reps, out
+
+
+def stage_times(built: BuiltModel, worlds: int, reps: int = 20) -> dict:
+    """Milliseconds per call of each step stage over `worlds` worlds, and of the whole step."""
+    mx = to_mjx(built)
+    d = settled_batch(built, mx, worlds)
+    rows = []
+    for name, fn in _stages():
+        compile_s, run_s, _ = _time(_changed_only(fn, mx), d, reps)
+        rows.append({"stage": name, "ms": 1e3 * run_s, "compile_s": compile_s - run_s})
+        d = jax.jit(jax.vmap(lambda x, fn=fn: fn(mx, x)))(d)
+    _, step_s, _ = _time(jax.jit(jax.vmap(lambda x: mjx.step(mx, x))), d, reps)
+    total = sum(r["ms"] for r in rows)
+    for r in rows:
+        r["share"] = r["ms"] / total
+    return {"variant": built.variant, "worlds": worlds, "stages": rows, "sum_ms": total,
+            "step_ms": 1e3 * step_s, "physics_steps_per_s": worlds / step_s}
+
+
+@dataclasses.dataclass(frozen=True)
+class StepSetting:
+    """One point of the settings scan: solver options and matmul precision."""
+
+    name: str
+    solver: ms.SolverOptions = ms.SolverOptions()
+    precision: str = "highest"
+    tolerance: float | None = None
+    """Newton's tolerance (None keeps the model's 1e-8)."""
+
+
+DEFAULT_SETTINGS = (
+    StepSetting("baseline (8 Newton, 16 line search, highest)"),
+    StepSetting("precision default", precision="default"),
+    StepSetting("line search 8", ms.SolverOptions(ls_iterations=8)),
+    StepSetting("line search 4", ms.SolverOptions(ls_iterations=4)),
+    StepSetting("Newton 4", ms.SolverOptions(iterations=4)),
+    StepSetting("Newton 4, line search 4", ms.SolverOptions(iterations=4, ls_iterations=4)),
+    StepSetting("tolerance 1e-5", tolerance=1e-5),
+)
+
+
+def settings_times(variant: str, worlds: int, steps: int = 100,
+                   settings=DEFAULT_SETTINGS, save=lambda rows: None) -> list[dict]:
+    """Physics steps/s of a jitted scan of `steps` steps under each setting (compile apart)."""
+    rows = []
+    for s in settings:
+        built = build(variant, solver=s.solver)
+        if s.tolerance is not None:
+            built.model.opt.tolerance = s.tolerance
+        mx = to_mjx(built)
+        d = settled_batch(built, mx, worlds, steps=1)
+
+        def run(d, mx=mx):
+            body = lambda x, _: (jax.vmap(lambda y: mjx.step(mx, y))(x), None)  # noqa: E731
+            return jax.lax.scan(body, d, None, length=steps)[0]
+
+        with jax.default_matmul_precision(s.precision):
+            first, run_s, final = _time(jax.jit(run), d, 1)
+        rows.append({"setting": s.name, "variant": variant, "worlds": worlds, "steps": steps,
+                     "steps_per_s": worlds * steps / run_s, "compile_s": first - run_s,
+                     "finite": bool(jnp.all(jnp.isfinite(final.qpos))),
+                     "max_abs_qvel": float(jnp.max(jnp.abs(final.qvel)))})
+        save(rows)
+    return rows
