@@ -221,6 +221,16 @@ def cmd_play(args) -> dict:
                                                args.seed, args.model_dir)}
 
 
+def cmd_render(args) -> dict:
+    from mjxfoot.render import View, render, use_headless_gl
+
+    use_headless_gl()
+    view = View(width=args.width, height=args.height, contacts=not args.no_contacts,
+                filmstrip_frames=args.filmstrip_frames)
+    return render(args.policy, args.variant, args.video, args.seconds, args.fps, args.seed, view,
+                  args.model_dir)
+
+
 def _columns(text: str | None) -> dict | None:
     if not text:
         return None
@@ -363,6 +373,21 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_play)
+    s = sub.add_parser("render", help="a video (.mp4/.gif) or filmstrip (.png) of a policy or "
+                       "the reference playback, drawn by MuJoCo's renderer (headless EGL)")
+    s.add_argument("--policy", default="reference",
+                   help="policy.npz, a run folder, or 'reference' (playback of the clip)")
+    s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default="flex")
+    s.add_argument("--video", required=True, help="FILE.mp4, FILE.gif or FILE.png (filmstrip)")
+    s.add_argument("--seconds", type=float, default=4.0)
+    s.add_argument("--fps", type=int, default=50, help="a divisor of the 500 Hz physics rate")
+    s.add_argument("--width", type=int, default=640)
+    s.add_argument("--height", type=int, default=480)
+    s.add_argument("--filmstrip-frames", type=int, default=6)
+    s.add_argument("--no-contacts", action="store_true", help="hide contact points and forces")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_render)
     s = sub.add_parser("sweep", help="a hyperparameter sweep: seeds and scalars vmapped into "
                        "one compiled run per group; resumes")
     s.add_argument("file", help="a sweep file defining SWEEP = SweepSpec(...)")

@@ -58,7 +58,8 @@ def _changed_only(fn, mx):
     the trace as the very same tracers)."""
     def run(d):
         out = fn(mx, d)
-        return [o for o, i in zip(jax.tree.leaves(out), jax.tree.leaves(d)) if o is not i]
+        return [o for o, i in zip(jax.tree.leaves(out), jax.tree.leaves(d), strict=True)
+                if o is not i]
     return jax.jit(jax.vmap(run))
 
 

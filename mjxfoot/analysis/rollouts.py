@@ -43,22 +43,26 @@ def reference_episodes(env, episodes: int, steps: int, seed: int = 0, stride: in
     are left to the dynamics, so the body stands on its feet and they carry its weight: real
     ground reaction forces under the reference kinematics, before any policy exists."""
     m, d, sampler = _setup(env, stride)
-    dt, n = m.opt.timestep, steps * env.config.substeps
-    keep = [i for i, name in enumerate(env.skeletal_names) if name != c.HEIGHT_JOINT]
-    q_ix, v_ix = env.built.skeletal_qpos[keep], env.built.skeletal_qvel[keep]
     out = []
     for t0 in _start_times(env, episodes, seed):
-        times = t0 + dt * np.arange(n)
-        q_ref, v_ref = lookup_many(env.ref, times)
-        reference_state(env, m, d, float(t0))
-        for k in range(n):
-            d.qpos[q_ix], d.qvel[v_ix] = q_ref[k, keep], v_ref[k, keep]
-            mujoco.mj_step(m, d)
-            sampler(m, d)
-        out.append(sampler.episode(False, dt, t0))
+        reference_playback(env, m, d, float(t0), steps * env.config.substeps, sampler)
+        out.append(sampler.episode(False, m.opt.timestep, t0))
         if progress:
             progress()
     return out
+
+
+def reference_playback(env, m, d, t0: float, n: int, on_substep) -> None:
+    """`n` physics steps of reference playback from t0 (see `reference_episodes`), calling
+    `on_substep(m, d)` after each."""
+    keep = [i for i, name in enumerate(env.skeletal_names) if name != c.HEIGHT_JOINT]
+    q_ix, v_ix = env.built.skeletal_qpos[keep], env.built.skeletal_qvel[keep]
+    q_ref, v_ref = lookup_many(env.ref, t0 + m.opt.timestep * np.arange(n))
+    reference_state(env, m, d, t0)
+    for k in range(n):
+        d.qpos[q_ix], d.qvel[v_ix] = q_ref[k, keep], v_ref[k, keep]
+        mujoco.mj_step(m, d)
+        on_substep(m, d)
 
 
 def replay_mjx(env, traj: dict, stride: int = 2, progress=None) -> list[Episode]:

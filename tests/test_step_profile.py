@@ -1,0 +1,50 @@
+"""The stage list `bench --profile` times is MJX's step, stage for stage (on a small model, so
+the check is cheap): chaining the stages gives `mjx.step`'s next state."""
+
+import jax
+import mujoco
+import numpy as np
+
+from mjxfoot.mjx_import import mjx
+from mjxfoot.step_profile import _changed_only, _stages
+
+TOY = """
+<mujoco>
+  <option timestep="0.002" solver="Newton" iterations="8" ls_iterations="16"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 .1"/>
+    <body name="torso" pos="0 0 .22">
+      <freejoint/>
+      <geom type="capsule" size=".05 .1" euler="0 90 0" mass="2"/>
+      <site name="s0" pos=".1 0 0"/>
+      <body name="leg" pos="-.1 0 0">
+        <joint name="hip" type="hinge" axis="0 1 0" damping=".5" range="-1 1" limited="true"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -.15" size=".03" mass=".5"/>
+        <site name="s1" pos="0 0 -.1"/>
+      </body>
+    </body>
+  </worldbody>
+  <tendon><spatial name="t"><site site="s0"/><site site="s1"/></spatial></tendon>
+  <actuator><muscle tendon="t" lengthrange=".1 .4"/><motor joint="hip" gear="3"/></actuator>
+</mujoco>
+"""
+
+
+def test_stage_chain_is_the_step():
+    m = mujoco.MjModel.from_xml_string(TOY)
+    mx = mjx.put_model(m)
+    d = mjx.make_data(mx).replace(ctrl=jax.numpy.array([0.7, 0.4]))
+    d = jax.jit(lambda x: jax.lax.fori_loop(0, 40, lambda _, y: mjx.step(mx, y), x))(d)
+
+    def chain(x):
+        for _, fn in _stages():
+            x = fn(mx, x)
+        return x
+
+    want, got = jax.jit(lambda x: mjx.step(mx, x))(d), jax.jit(chain)(d)
+    np.testing.assert_allclose(got.qpos, want.qpos, atol=1e-6)
+    np.testing.assert_allclose(got.qvel, want.qvel, atol=1e-5)
+    np.testing.assert_allclose(got.act, want.act, atol=1e-6)
+    # a stage's timed output holds only what it changed: the solver changes qacc, not qpos
+    changed = _changed_only(dict(_stages())["solve"], mx)(jax.tree.map(lambda a: a[None], d))
+    assert 0 < len(changed) < len(jax.tree.leaves(d))
