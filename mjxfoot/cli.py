@@ -43,17 +43,22 @@ def cmd_build(args) -> dict:
 
 
 def cmd_validate_flex(args) -> dict:
+    from mjxfoot.config_io import override
     from mjxfoot.model.build import FOOT_MESH_FILE, MESH_DIR, foot_meshes
+    from mjxfoot.model.foot_params import FlexMjxParams
     from mjxfoot.validate.flex_fidelity import compare
 
+    flex = FlexMjxParams()
+    for assignment in args.set:
+        flex = override(flex, assignment)
     mesh = foot_meshes()["r"]
-    report = compare(mesh, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve())
+    report = compare(mesh, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve(), flex=flex)
     if args.mjx_steps:
         from mjxfoot.jax_setup import setup_jax
         from mjxfoot.validate.flex_fidelity import mjx_vs_c_rig
 
         setup_jax()
-        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps)
+        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps, flex=flex)
     return report
 
 
@@ -294,6 +299,8 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("validate-flex", help="flex (MJX-ready) foot against native flex")
     s.add_argument("--mjx-steps", type=int, default=100,
                    help="also step the flex rig in MJX and in C this many steps (0: skip)")
+    s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a FlexMjxParams field of the flex foot, e.g. edges=spring")
     s.set_defaults(fn=cmd_validate_flex)
     s = sub.add_parser("validate-mjx", help="MJX against MuJoCo C: tendon lengths and a rollout")
     s.add_argument("--model-dir", default=None)

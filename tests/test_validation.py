@@ -40,3 +40,20 @@ def test_tendon_lengths_mjx_equal_c(built):
 def test_rigid_rollout_mjx_near_c(built):
     r = mp.rollout_report(built["rigid"].model, steps=20)
     assert r["finite"] and r["max_qpos_dev"] < 0.05, r
+
+
+def test_spring_edges_run_implicit_without_edge_rows(right_foot):
+    """`edges=spring` integrates implicitfast (explicit tendon damping diverges) and leaves only
+    the tie equalities; a heel stance under body weight stays finite and carries the load."""
+    import mujoco
+
+    from mjxfoot.model.foot_params import FlexMjxParams
+    from mjxfoot.validate.foot_rig import build_rig
+
+    flex = FlexMjxParams(edges="spring", spring_scale=6.0)
+    model = build_rig("flex", right_foot, 60.0, flex=flex)
+    equality = build_rig("flex", right_foot, 60.0)
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert model.neq < 5 < equality.neq  # only the tied vertices keep an equality
+    series = ff.simulate("flex", right_foot, ff.SCENARIOS[0], ff.FootParams(), flex)
+    assert abs(series[-1]["force"] - 60.0 * 9.81) < 0.05 * 60.0 * 9.81

@@ -48,13 +48,13 @@ def _add_vertex(root, side, i, pos, params, mass, inertia, collide):
                       rgba=[0.85, 0.6, 0.5, 1])
 
 
-def _edge_spring(mesh: FootMesh, free: np.ndarray, params: FootParams, mass: float):
+def _edge_spring(mesh: FootMesh, free: np.ndarray, params: FootParams, mass: float,
+                 spring_scale: float = 1.0):
     """Stiffness and damping [E] of spring edges matched to the equality they replace.
 
     A soft equality row gives a force d / A * (a_ref - a0), A its inverse effective mass, so the
-    matching spring is k = d |solref_k| / A, b = d |solref_b| / A with d = solimp's dmax. A vertex
-    shares that acceleration budget with its other edges, so each edge is divided by the mean
-    valence of its two vertices: this keeps the explicit tendon damping stable at 2 ms.
+    matching spring is k = d |solref_k| / A, b = d |solref_b| / A with d = solimp's dmax, times
+    `spring_scale`.
     """
     v, e = mesh.vertices, mesh.edges()
     u = v[e[:, 1]] - v[e[:, 0]]
@@ -62,10 +62,7 @@ def _edge_spring(mesh: FootMesh, free: np.ndarray, params: FootParams, mass: flo
     axes = v / np.linalg.norm(v, axis=1, keepdims=True)
     inv_w = sum(free[e[:, k]] * np.sum(u * axes[e[:, k]], axis=1) ** 2 for k in (0, 1)) / (
         mass + params.radial_armature)
-    valence = np.bincount(e.ravel(), minlength=len(v))
-    share = 0.5 * (valence[e[:, 0]] + valence[e[:, 1]])
-    d = params.solimp[1]
-    scale = d / np.maximum(inv_w, 1e-9) / share
+    scale = spring_scale * params.solimp[1] / np.maximum(inv_w, 1e-9)
     return -params.solref[0] * scale, -params.solref[1] * scale
 
 
@@ -96,7 +93,10 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
     site = [c.side_name(c.VERTEX_BODY if free[i] else c.PIN_SITE, side, i)
             for i in range(len(mesh.vertices))]
     if flex.edges == "spring":
-        stiffness, damping = _edge_spring(mesh, free, params, mass)
+        stiffness, damping = _edge_spring(mesh, free, params, mass, flex.spring_scale)
+        # Explicit tendon damping summed over a vertex's edges breaks the 2 ms step (measured);
+        # implicitfast integrates it implicitly (MJX too: derivative.deriv_smooth_vel).
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     elif flex.edges != "equality":
         raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality' or 'spring'")
     for k, (a, b) in enumerate(edges):

@@ -45,7 +45,11 @@ class FlexMjxParams:
 
     edges: str = "equality"
     """'equality': one tendon equality per mesh edge (as the native flex); 'spring': a
-    spring-damper tendon per edge (no constraint rows), stiffness matched to the equality."""
+    spring-damper tendon per edge (no constraint rows), stiffness matched to the equality and
+    the model integrated implicitfast (tendon damping implicit; explicit, it diverges)."""
+    spring_scale: float = 1.0
+    """'spring' edges: stiffness and damping times this (a spring network is softer than the
+    jointly solved equality rows it replaces; docs/flex_approximation.md)."""
     contact_height: float = 0.02
     """Only vertices at most this high above the sole (at rest) get a contact sphere, m."""
     dof_height: float | None = 0.03
