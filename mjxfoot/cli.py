@@ -126,11 +126,13 @@ def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
     from mjxfoot import step_profile as sp
     from mjxfoot.model.build import build
 
-    result = {"stages": [], "settings": {}}
+    result = {"stages": [], "env": [], "settings": {}}
     for variant in args.variants.split(","):
         built = build(variant)
         for n in worlds:
             result["stages"].append(sp.stage_times(built, n))
+            save(result)
+            result["env"].append(sp.env_times(variant, n))
             save(result)
     for variant in args.variants.split(","):
         def keep(rows, variant=variant):

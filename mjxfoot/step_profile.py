@@ -137,3 +137,34 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
                      "max_abs_qvel": float(jnp.max(jnp.abs(final.qvel)))})
         save(rows)
     return rows
+
+
+def env_times(variant: str, worlds: int, reps: int = 5) -> dict:
+    """Milliseconds per batched call: the control step's physics alone (substeps x mjx.step),
+    `env.step` (plus reward and observation), the auto-reset step (plus the reset), and the
+    reset alone: where the env's time goes beyond the physics."""
+    from mjxfoot.envs import wrappers
+    from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.envs.imitation import ImitationEnv
+
+    env = ImitationEnv(EnvConfig(variant=variant))
+    states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(0))
+    actions = jnp.zeros((worlds, env.action_size))
+    n = env.config.substeps
+
+    def physics(s):
+        return jax.lax.fori_loop(0, n, lambda _, d: mjx.step(env.mx, d), s.data)
+
+    calls = {
+        "physics": (jax.jit(jax.vmap(physics)), (states,)),
+        "env_step": (jax.jit(jax.vmap(env.step)), (states, actions)),
+        "auto_reset_step": (jax.jit(wrappers.batch_step(env)), (states, actions)),
+        "reset": (jax.jit(lambda k: wrappers.batch_reset(env, k, worlds)),
+                  (jax.random.PRNGKey(1),)),
+    }
+    rows = {}
+    for name, (f, args) in calls.items():
+        first, run_s, _ = _time(lambda a, f=f: f(*a), args, reps)
+        rows[name] = {"ms": 1e3 * run_s, "compile_s": first - run_s}
+    return {"variant": variant, "worlds": worlds, "substeps": n, "calls": rows,
+            "control_steps_per_s": worlds / (rows["auto_reset_step"]["ms"] / 1e3)}
