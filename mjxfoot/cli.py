@@ -69,8 +69,8 @@ def cmd_validate_mjx(args) -> dict:
 
     setup_jax()
     built = build("rigid", model_dir=args.model_dir)
-    return {"tendons": tendon_report(built.model, args.poses),
-            "rollout": rollout_report(built.model, args.steps)}
+    return {"tendons": tendon_report(built.mjx_model, args.poses),
+            "rollout": rollout_report(built.mjx_model, args.steps)}
 
 
 def cmd_bench(args) -> dict:

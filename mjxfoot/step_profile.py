@@ -99,18 +99,19 @@ class StepSetting:
     name: str
     solver: ms.SolverOptions = ms.SolverOptions()
     precision: str = "highest"
-    tolerance: float | None = None
-    """Newton's tolerance (None keeps the model's 1e-8)."""
+    lean: bool = True
+    """False: MJX gets the full model, drawing-only geoms and marker sites included."""
 
 
 DEFAULT_SETTINGS = (
     StepSetting("baseline (8 Newton, 16 line search, highest)"),
+    StepSetting("full model (visual geoms, marker sites)", lean=False),
     StepSetting("precision default", precision="default"),
     StepSetting("line search 8", ms.SolverOptions(ls_iterations=8)),
     StepSetting("line search 4", ms.SolverOptions(ls_iterations=4)),
     StepSetting("Newton 4", ms.SolverOptions(iterations=4)),
     StepSetting("Newton 4, line search 4", ms.SolverOptions(iterations=4, ls_iterations=4)),
-    StepSetting("tolerance 1e-5", tolerance=1e-5),
+    StepSetting("tolerance 1e-5", ms.SolverOptions(tolerance=1e-5)),
 )
 
 
@@ -120,8 +121,8 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
     rows = []
     for s in settings:
         built = build(variant, solver=s.solver)
-        if s.tolerance is not None:
-            built.model.opt.tolerance = s.tolerance
+        if not s.lean:
+            built = dataclasses.replace(built, mjx_model=None)
         mx = to_mjx(built)
         d = settled_batch(built, mx, worlds, steps=1)
 

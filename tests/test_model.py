@@ -88,3 +88,33 @@ def test_cli_build_and_bad_model_dir(model_dir, tmp_path, capsys):
     assert '"nu": 100' in out.read_text()
     assert main(["build", "rigid", "--model-dir", str(tmp_path / "absent")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def _c_rollout(model, steps=200, seed=0):
+    import mujoco
+
+    d = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, d, 0)
+    rng = np.random.default_rng(seed)
+    for k in range(steps):
+        if k % 10 == 0:
+            d.ctrl[:] = rng.uniform(0, 1, model.nu)
+        mujoco.mj_step(model, d)
+    return d
+
+
+@pytest.mark.parametrize("variant", ["rigid", "flex"])
+def test_mjx_model_is_lean_with_the_same_dynamics(built, variant):
+    """What MJX gets drops the drawing-only geoms and marker sites, and nothing else: the same
+    bodies, joints, tendons and actuators, and a MuJoCo C rollout identical bit for bit."""
+    full, lean = built[variant].model, built[variant].mjx_model
+    assert lean.nsite < full.nsite / 4 and lean.ngeom < full.ngeom / 2
+    for size in ("nq", "nv", "nu", "nbody", "ntendon", "nwrap", "neq", "njnt"):
+        assert getattr(lean, size) == getattr(full, size), size
+    np.testing.assert_array_equal(lean.body_mass, full.body_mass)
+    np.testing.assert_array_equal(lean.key_qpos, full.key_qpos)
+    a, b = _c_rollout(full), _c_rollout(lean)
+    assert a.ncon > 0
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.ten_length, b.ten_length)
+    assert built["flex-native"].mjx_model is None

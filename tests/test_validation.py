@@ -33,12 +33,12 @@ def test_flex_rig_mjx_tracks_c(right_foot):
 
 
 def test_tendon_lengths_mjx_equal_c(built):
-    r = mp.tendon_report(built["rigid"].model, n_poses=16)
+    r = mp.tendon_report(built["rigid"].mjx_model, n_poses=16)
     assert r["max_abs_m"] < 1e-4, r
 
 
 def test_rigid_rollout_mjx_near_c(built):
-    r = mp.rollout_report(built["rigid"].model, steps=20)
+    r = mp.rollout_report(built["rigid"].mjx_model, steps=20)
     assert r["finite"] and r["max_qpos_dev"] < 0.05, r
 
 

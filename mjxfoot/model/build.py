@@ -49,6 +49,10 @@ class BuiltModel:
     flex_qpos: np.ndarray  # qpos indices of the passive flex vertex DoFs (empty for rigid)
     flex_qvel: np.ndarray
     meshes: dict  # side -> FootMesh (flex variants only)
+    mjx_model: mujoco.MjModel | None = None
+    """What MJX simulates: `model` without its visual-only geoms and the sites no tendon passes
+    (`lean_model`); None for flex-native. Bodies, joints, actuators and tendons keep their ids;
+    geom and site ids differ, so MuJoCo C code (analysis, rendering) uses `model`."""
 
     @property
     def skeletal_joint_names(self) -> list[str]:
@@ -147,9 +151,40 @@ def build(
                 add_native_foot(spec, side, meshes[side], path.resolve(), place.pos, place.quat,
                                 foot)
     model = spec.compile()
-    model.key_qpos[:] = 0.0
-    model.key_qpos[:, _indices(model, skeletal)[0]] = rigid.key_qpos
-    return BuiltModel(variant, model, *_indices(model, skeletal), meshes)
+    lean = lean_model(spec, model) if variant != "flex-native" else None
+    for m in (model, lean) if lean is not None else (model,):
+        m.key_qpos[:] = 0.0
+        m.key_qpos[:, _indices(model, skeletal)[0]] = rigid.key_qpos
+    return BuiltModel(variant, model, *_indices(model, skeletal), meshes, lean)
+
+
+def lean_model(spec: mujoco.MjSpec, model: mujoco.MjModel) -> mujoco.MjModel:
+    """`model` without what only drawing needs: geoms that collide with nothing and are no
+    wrapping obstacle (bone and skin meshes) and sites that no tendon passes (markers).
+
+    MJX computes the pose of every geom and site in every world at every step; MS-Human-700 has
+    2,856 sites (370 on muscle paths) and 349 geoms (49 collide or wrap). Body inertias are
+    frozen at `model`'s first (geoms carry mass), so the dynamics are the same: MuJoCo C rolls
+    both out bit for bit alike (test).
+    """
+    lean = spec.copy()
+    for body in lean.bodies[1:]:
+        i = model.body(body.name).id
+        body.mass, body.inertia = model.body_mass[i], model.body_inertia[i]
+        body.ipos, body.iquat, body.explicitinertial = model.body_ipos[i], model.body_iquat[i], True
+    wraps = model.wrap_objid
+    keep_sites = set(wraps[model.wrap_type == mujoco.mjtWrap.mjWRAP_SITE])
+    cylinder_or_sphere = np.isin(model.wrap_type, (mujoco.mjtWrap.mjWRAP_SPHERE,
+                                                    mujoco.mjtWrap.mjWRAP_CYLINDER))
+    keep_sites |= {int(s) for s in model.wrap_prm[cylinder_or_sphere] if s >= 0}  # side sites
+    keep_geoms = set(wraps[cylinder_or_sphere])
+    for k, site in enumerate(list(lean.sites)):
+        if k not in keep_sites:
+            lean.delete(site)
+    for k, geom in enumerate(list(lean.geoms)):
+        if k not in keep_geoms and not (model.geom_contype[k] or model.geom_conaffinity[k]):
+            lean.delete(geom)
+    return lean.compile()
 
 
 def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
@@ -172,6 +207,6 @@ def to_mjx(built: BuiltModel):
     from mjxfoot.mjx_import import mjx
 
     try:
-        return mjx.put_model(built.model)
+        return mjx.put_model(built.mjx_model if built.mjx_model is not None else built.model)
     except NotImplementedError as err:
         raise UnsupportedFeatureError(f"variant {built.variant!r}: MJX rejects it: {err}") from err

@@ -84,6 +84,9 @@ class SolverOptions:
     """Line-search iterations per Newton iteration."""
     timestep: float = 0.002
     """Physics step, s (500 Hz, as the paper)."""
+    tolerance: float = 1e-8
+    """Newton stops early once the cost improves less than this (MuJoCo's default). Under vmap a
+    batch runs until its slowest world stops."""
 
 
 def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions()) -> mujoco.MjSpec:
@@ -112,4 +115,5 @@ def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions())
     opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
     opt.timestep = solver.timestep
+    opt.tolerance = solver.tolerance
     return spec
