@@ -233,7 +233,7 @@ def cmd_render(args) -> dict:
 
     use_headless_gl()
     view = View(width=args.width, height=args.height, contacts=not args.no_contacts,
-                filmstrip_frames=args.filmstrip_frames)
+                plantar=not args.no_plantar, filmstrip_frames=args.filmstrip_frames)
     return render(args.policy, args.variant, args.video, args.seconds, args.fps, args.seed, view,
                   args.model_dir)
 
@@ -387,13 +387,17 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--policy", default="reference",
                    help="policy.npz, a run folder, or 'reference' (playback of the clip)")
     s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default="flex")
-    s.add_argument("--video", required=True, help="FILE.mp4, FILE.gif or FILE.png (filmstrip)")
+    s.add_argument("--out", "--video", dest="video", required=True,
+                   help="FILE.mp4, FILE.gif or FILE.png (filmstrip); the JSON summary goes to "
+                        "stdout")
     s.add_argument("--seconds", type=float, default=4.0)
     s.add_argument("--fps", type=int, default=50, help="a divisor of the 500 Hz physics rate")
     s.add_argument("--width", type=int, default=640)
     s.add_argument("--height", type=int, default=480)
     s.add_argument("--filmstrip-frames", type=int, default=6)
     s.add_argument("--no-contacts", action="store_true", help="hide contact points and forces")
+    s.add_argument("--no-plantar", action="store_true",
+                   help="no inset of the soles' contact-element forces")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_render)
@@ -437,8 +441,9 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("doctor", help="check the installation: backend, versions, cache, model")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_doctor)
-    for s in sub.choices.values():
-        s.add_argument("--out", default=None, help="also write the JSON result to this file")
+    for name, s in sub.choices.items():
+        if name != "render":  # render's --out is the video
+            s.add_argument("--out", default=None, help="also write the JSON result to this file")
     return p
 
 

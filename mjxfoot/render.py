@@ -3,9 +3,10 @@
 The episode runs in MuJoCo C exactly as `mjxfoot play` / `mjxfoot analyze` run it (the env's own
 observation code, or reference playback), the state is kept every `1/fps` s, and MuJoCo's own
 renderer draws it headless (EGL: a GPU's driver or Mesa's software renderer on a CPU machine;
-`MUJOCO_GL` picks another backend). A side camera tracks the pelvis; contact points and forces
-are drawn on request. `.mp4` needs imageio-ffmpeg (a dependency), `.gif` Pillow, and `.png`
-writes a filmstrip of evenly spaced frames for a paper figure.
+`MUJOCO_GL` picks another backend). A side camera tracks the pelvis; contact points and forces,
+and an inset of both soles with each contact element's force, are drawn unless switched off.
+`.mp4` needs imageio-ffmpeg (a dependency), `.gif` Pillow, and `.png` writes a filmstrip of
+evenly spaced frames for a paper figure.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ class View:
     """Draw contact points and contact force arrows."""
     force_length: float = 1.0
     """Length of a contact-force arrow carrying body weight, m."""
+    plantar: bool = True
+    """Overlay both soles (top right) with each contact element's normal force."""
     filmstrip_frames: int = 6
     """Frames in a `.png` filmstrip."""
 
@@ -51,7 +54,7 @@ def use_headless_gl() -> None:
 def check_output(path: str | os.PathLike) -> Path:
     out = Path(path)
     if out.suffix.lower() not in FORMATS:
-        raise MjxfootError(f"--video {out}: write a {', '.join(FORMATS)} file")
+        raise MjxfootError(f"--out {out}: write a {', '.join(FORMATS)} file")
     return out
 
 
@@ -84,13 +87,13 @@ def record_states(env, policy, seconds: float, fps: int, seed: int = 0) -> np.nd
     return np.array(frames)
 
 
-def render_frames(model, states: np.ndarray, view: View = View(), track_body: int = 1):
-    """RGB frames [F, H, W, 3] of `states` (rows of `record_states`)."""
+def render_frames(built, states: np.ndarray, view: View = View(), track_body: int = 1):
+    """RGB frames [F, H, W, 3] of `states` (rows of `record_states`) of a `BuiltModel`."""
     import copy
 
     import mujoco
 
-    model = copy.copy(model)  # the visual scale below is the view's, not the env's model's
+    model = copy.copy(built.model)  # the visual scale below is the view's, not the env's
     weight = float(model.body_mass.sum() * np.linalg.norm(model.opt.gravity))
     model.vis.map.force = view.force_length * model.stat.meanmass / weight
     d = mujoco.MjData(model)
@@ -110,16 +113,66 @@ def render_frames(model, states: np.ndarray, view: View = View(), track_body: in
             f"{type(err).__name__}: {err}); install an EGL driver (a GPU's, or Mesa's "
             "libegl1 + libgl1-mesa-dri for software rendering) or OSMesa and set MUJOCO_GL=egl "
             "or osmesa") from err
+    inset = PlantarInset(built, weight, view.height // 3) if view.plantar else None
     out = []
     try:
         for s in states:
             d.qpos, d.qvel, d.act = s[:nq], s[nq:nq + nv], s[nq + nv:]
             mujoco.mj_forward(model, d)
             renderer.update_scene(d, cam, opt)
-            out.append(renderer.render().copy())
+            frame = renderer.render().copy()
+            if inset is not None:
+                inset.paste(frame, inset.draw(model, d))
+            out.append(frame)
     finally:
         renderer.close()
     return np.array(out)
+
+
+class PlantarInset:
+    """Both soles seen from below, each contact element a dot coloured by its normal force (the
+    gait analysis' contact elements: flex vertices or the rigid foot's capsules)."""
+
+    def __init__(self, built, weight: float, height: int):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from scipy.spatial import ConvexHull
+
+        from mjxfoot.analysis.contact import ENGAGED_N, contact_elements
+        from mjxfoot.analysis.record import Sampler
+        from mjxfoot.model.build import foot_meshes
+
+        self.sampler = Sampler(built, contact_elements(built))
+        el, meshes = self.sampler.el, built.meshes or foot_meshes()
+        self.fig, axes = plt.subplots(1, 2, figsize=(1.6, 1.6), dpi=height / 1.6)
+        cmap = matplotlib.colormaps["inferno"].copy()
+        cmap.set_under("0.7")  # unloaded elements grey
+        self.dots = []
+        for k, (ax, side) in enumerate(zip(axes, ("r", "l"), strict=True)):
+            xy = meshes[side].vertices[:, :2]
+            hull = xy[ConvexHull(xy).vertices]
+            ax.fill(hull[:, 1], hull[:, 0], color="0.85", ec="0.4", lw=0.6)
+            pts = el.rest_xy[el.side == k]
+            self.dots.append(ax.scatter(pts[:, 1], pts[:, 0], c=np.zeros(len(pts)), s=6,
+                                        cmap=cmap, vmin=ENGAGED_N, vmax=0.25 * weight))
+            ax.set_title(f"{side.upper()} sole", fontsize=5, pad=1)
+            ax.set_aspect("equal")
+            ax.axis("off")
+        self.fig.subplots_adjust(0.02, 0.02, 0.98, 0.9, wspace=0.05)
+
+    def draw(self, model, d) -> np.ndarray:
+        force = self.sampler.read(model, d)["element_force"]
+        for k, dots in enumerate(self.dots):
+            dots.set_array(force[self.sampler.el.side == k])
+        self.fig.canvas.draw()
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3]
+
+    @staticmethod
+    def paste(frame: np.ndarray, image: np.ndarray) -> None:
+        h, w = min(image.shape[0], frame.shape[0]), min(image.shape[1], frame.shape[1])
+        frame[:h, -w:] = image[:h, :w]
 
 
 def write(frames: np.ndarray, path: Path, fps: int, filmstrip_frames: int = 6) -> Path:
@@ -160,7 +213,7 @@ def render(policy_path: str, variant: str, out: str, seconds: float = 4.0, fps: 
         policy = NumpyPolicy.load(policy_path)
         env = policy_env(CEnv, policy, variant, model_dir, mjx_model=False)
     states = record_states(env, policy, seconds, fps, seed)
-    frames = render_frames(env.built.model, states, view, env.pelvis)
+    frames = render_frames(env.built, states, view, env.pelvis)
     write(frames, path, fps, view.filmstrip_frames)
     return {"out": str(path), "variant": variant, "frames": len(frames), "fps": fps,
             "seconds": len(frames) / fps, "size": [view.width, view.height]}

@@ -45,7 +45,7 @@ def test_writers_keep_every_frame(tmp_path):
 
 
 def test_bad_output_name_is_refused():
-    with pytest.raises(MjxfootError, match="--video"):
+    with pytest.raises(MjxfootError, match="--out"):
         check_output("walk.avi")
 
 
@@ -54,7 +54,7 @@ def test_render_reference_playback(gl, model_dir, tmp_path):
     0.4 s of reference playback at 25 fps, 10 frames, and the walker moves between them."""
     out = tmp_path / "walk.gif"
     cmd = [sys.executable, "-m", "mjxfoot.cli", "render", "--variant", "rigid", "--seconds",
-           "0.4", "--fps", "25", "--width", "160", "--height", "120", "--video", str(out),
+           "0.4", "--fps", "25", "--width", "160", "--height", "120", "--out", str(out),
            "--model-dir", str(model_dir)]
     run = subprocess.run(cmd, env=_headless_env(), capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]
@@ -62,3 +62,5 @@ def test_render_reference_playback(gl, model_dir, tmp_path):
     assert frames.shape[:3] == (10, 120, 160)
     assert frames[0].std() > 10  # a scene, not a blank image
     assert np.abs(frames[0].astype(float) - frames[-1]).mean() > 1.0  # the legs moved
+    inset = frames[:, :30, -40:].astype(float)  # the soles' overlay, top right, on white
+    assert inset.mean() > 200 and inset.std() > 10
