@@ -40,14 +40,20 @@ if [ "${TRAIN_S:-0}" -gt 0 ]; then
   echo "train rc=$?"; tail -c 1500 "$OUT/bench_train.log"
 fi
 if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: warm-cache compile
-  timeout "$WARM_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
-    --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env_warm.json" \
-    > "$OUT/bench_env_warm.log" 2>&1
-  echo "env warm rc=$?"
-  timeout "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
-    --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" --steps 3 \
-    --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
-  echo "train warm rc=$?"; tail -c 600 "$OUT/bench_train_warm.log"
+  if [[ "${WARM_PARTS:-env,train}" == *env* ]]; then
+    timeout "$WARM_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
+      --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env_warm.json" \
+      > "$OUT/bench_env_warm.log" 2>&1
+    echo "env warm rc=$?"
+  fi
+  if [[ "${WARM_PARTS:-env,train}" == *train* ]]; then
+    t0=$(date +%s.%N)  # the whole process: imports, model build, reset, compile (cached), run
+    timeout "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
+      --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" \
+      --steps 3 --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
+    echo "train warm rc=$? process_s=$(echo "$(date +%s.%N) - $t0" | bc)"
+    tail -c 600 "$OUT/bench_train_warm.log"
+  fi
 fi
 if [ "${SWEEP_S:-0}" -gt 0 ]; then  # how many vmapped runs fit, and the cost per run
   timeout "$SWEEP_S" python3 -m mjxfoot.cli bench --sweep "${SWEEP_K:-1,4,16,64}" \
