@@ -51,7 +51,7 @@ if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: w
     timeout "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
       --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" \
       --steps 3 --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
-    echo "train warm rc=$? process_s=$(echo "$(date +%s.%N) - $t0" | bc)"
+    rc=$?; echo "train warm rc=$rc process_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")"
     tail -c 600 "$OUT/bench_train_warm.log"
   fi
 fi
