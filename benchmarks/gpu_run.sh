@@ -14,6 +14,7 @@ if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settin
   for v in ${PROFILE_VARIANTS:-rigid}; do
     timeout "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
       --worlds "${PROFILE_WORLDS:-8192}" --steps 50 --out "$OUT/profile_$v.json" \
+      --profile-parts "${PROFILE_PARTS:-stages,env,settings}" ${PROFILE_SETTINGS:+--settings $PROFILE_SETTINGS} \
       > "$OUT/profile_$v.log" 2>&1
     echo "profile $v rc=$?"; tail -c 600 "$OUT/profile_$v.log"
   done

@@ -126,19 +126,24 @@ def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
     from mjxfoot import step_profile as sp
     from mjxfoot.model.build import build
 
+    parts = args.profile_parts.split(",")
+    settings = [sp.DEFAULT_SETTINGS[int(i)] for i in args.settings.split(",")] if args.settings \
+        else sp.DEFAULT_SETTINGS
     result = {"stages": [], "env": [], "settings": {}}
     for variant in args.variants.split(","):
         built = build(variant)
         for n in worlds:
-            result["stages"].append(sp.stage_times(built, n))
-            save(result)
-            result["env"].append(sp.env_times(variant, n))
-            save(result)
-    for variant in args.variants.split(","):
+            if "stages" in parts:
+                result["stages"].append(sp.stage_times(built, n))
+                save(result)
+            if "env" in parts:
+                result["env"].append(sp.env_times(variant, n))
+                save(result)
+    for variant in args.variants.split(",") if "settings" in parts else ():
         def keep(rows, variant=variant):
             result["settings"][variant] = rows
             save(result)
-        sp.settings_times(variant, worlds[0], args.steps, save=keep)
+        sp.settings_times(variant, worlds[0], args.steps, settings, save=keep)
     return result
 
 
@@ -335,6 +340,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--profile", action="store_true",
                    help="time each stage of the physics step, then the step under solver "
                         "settings and matmul precision (mjxfoot.step_profile)")
+    s.add_argument("--profile-parts", default="stages,env,settings",
+                   help="--profile: which of stages, env, settings to run")
+    s.add_argument("--settings", default=None, metavar="I,J,...",
+                   help="--profile: indices into step_profile.DEFAULT_SETTINGS (default all)")
     s.add_argument("--sweep", default=None, metavar="K1,K2,...",
                    help="time K vmapped training runs (mjxfoot sweep) of --worlds worlds each, "
                         "until the device runs out of memory")
