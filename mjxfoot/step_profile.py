@@ -54,13 +54,26 @@ def settled_batch(built: BuiltModel, mx, worlds: int, steps: int = 25, seed: int
 
 
 def _changed_only(fn, mx):
-    """vmapped `fn(mx, d)` returning only the leaves it replaced (unchanged fields pass through
-    the trace as the very same tracers)."""
+    """(vmapped `fn(mx, d)` returning only the leaves it replaced, their leaf positions): the
+    positions are filled when it is traced (unchanged fields pass through the trace as the very
+    same tracers), so `_apply` can rebuild the full output without a second compile."""
+    changed = []
+
     def run(d):
-        out = fn(mx, d)
-        return [o for o, i in zip(jax.tree.leaves(out), jax.tree.leaves(d), strict=True)
-                if o is not i]
-    return jax.jit(jax.vmap(run))
+        pairs = [(k, o) for k, (o, i) in enumerate(zip(jax.tree.leaves(fn(mx, d)),
+                                                       jax.tree.leaves(d), strict=True))
+                 if o is not i]
+        changed[:] = [k for k, _ in pairs]
+        return [o for _, o in pairs]
+    return jax.jit(jax.vmap(run)), changed
+
+
+def _apply(d, changed: list[int], leaves: list):
+    """`d` with the leaves at positions `changed` replaced by `leaves`."""
+    flat, treedef = jax.tree.flatten(d)
+    for k, leaf in zip(changed, leaves, strict=True):
+        flat[k] = leaf
+    return jax.tree.unflatten(treedef, flat)
 
 
 def _time(f, arg, reps: int):
@@ -81,9 +94,10 @@ def stage_times(built: BuiltModel, worlds: int, reps: int = 20) -> dict:
     d = settled_batch(built, mx, worlds)
     rows = []
     for name, fn in _stages():
-        compile_s, run_s, _ = _time(_changed_only(fn, mx), d, reps)
+        f, changed = _changed_only(fn, mx)
+        compile_s, run_s, out = _time(f, d, reps)
         rows.append({"stage": name, "ms": 1e3 * run_s, "compile_s": compile_s - run_s})
-        d = jax.jit(jax.vmap(lambda x, fn=fn: fn(mx, x)))(d)
+        d = _apply(d, changed, out)  # the next stage's input
     _, step_s, _ = _time(jax.jit(jax.vmap(lambda x: mjx.step(mx, x))), d, reps)
     total = sum(r["ms"] for r in rows)
     for r in rows:

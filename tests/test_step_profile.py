@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 
 from mjxfoot.mjx_import import mjx
-from mjxfoot.step_profile import _changed_only, _stages
+from mjxfoot.step_profile import _apply, _changed_only, _stages
 
 TOY = """
 <mujoco>
@@ -45,6 +45,12 @@ def test_stage_chain_is_the_step():
     np.testing.assert_allclose(got.qpos, want.qpos, atol=1e-6)
     np.testing.assert_allclose(got.qvel, want.qvel, atol=1e-5)
     np.testing.assert_allclose(got.act, want.act, atol=1e-6)
-    # a stage's timed output holds only what it changed: the solver changes qacc, not qpos
-    changed = _changed_only(dict(_stages())["solve"], mx)(jax.tree.map(lambda a: a[None], d))
-    assert 0 < len(changed) < len(jax.tree.leaves(d))
+    # a stage's timed output holds only what it changed: the solver changes qacc, not qpos;
+    # put back into the state, it gives the stage's full output
+    batch = jax.tree.map(lambda a: a[None], d)
+    solve = dict(_stages())["solve"]
+    f, positions = _changed_only(solve, mx)
+    changed = f(batch)
+    assert 0 < len(changed) == len(positions) < len(jax.tree.leaves(d))
+    want = jax.jit(jax.vmap(lambda x: solve(mx, x)))(batch)
+    np.testing.assert_array_equal(_apply(batch, positions, changed).qacc, want.qacc)
