@@ -11,9 +11,10 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxca
 OUT=${OUT:-/tmp/out}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settings / precision
-  for v in ${PROFILE_VARIANTS:-rigid}; do
+  for vw in ${PROFILE_VARIANTS:-rigid}; do  # VARIANT or VARIANT:WORLDS
+    v=${vw%%:*}; w=${PROFILE_WORLDS:-8192}; [[ "$vw" == *:* ]] && w=${vw#*:}
     timeout "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
-      --worlds "${PROFILE_WORLDS:-8192}" --steps 50 --out "$OUT/profile_$v.json" \
+      --worlds "$w" --steps 50 --out "$OUT/profile_$v.json" \
       --profile-parts "${PROFILE_PARTS:-stages,env,settings}" ${PROFILE_SETTINGS:+--settings $PROFILE_SETTINGS} \
       > "$OUT/profile_$v.log" 2>&1
     echo "profile $v rc=$?"; tail -c 600 "$OUT/profile_$v.log"

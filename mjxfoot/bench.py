@@ -145,13 +145,14 @@ def _bench_learner(variant: str, learner: str, worlds: int, preset: str):
     return env, agent, wrappers.batch_step(env)
 
 
-def _time_iterations(iteration, ts, states, prefill, iterations: int) -> tuple[float, float]:
-    """(compile seconds, seconds for `iterations` iterations after a warm-up one)."""
+def _time_iterations(iteration, ts, states, fills: int, iterations: int) -> tuple[float, float]:
+    """(compile seconds, seconds for `iterations` iterations after `fills` collect-only ones
+    (SAC's warm-up: updates start once the buffer holds `learning_starts`) and a warm-up one)."""
     from mjxfoot.rl import loop
 
-    for _ in range(prefill[1]):  # SAC: the buffer must hold a batch before updates mean anything
-        ts, states = prefill[0](ts, states)
     compiled, compile_s = loop.compile_fn(iteration, ts, states)
+    for _ in range(fills):
+        ts, states, _ = compiled(ts, states)
     ts, states, m = compiled(ts, states)  # warm-up
     jax.block_until_ready(m)
     t = time.perf_counter()
@@ -174,9 +175,8 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
     if devices > 1:
         ts, states = sharding.place(ts, states, sharding.world_mesh(devices), worlds)
-    prefill = (agent.make_prefill(step), 1) if learner == "sac" else (None, 0)
-    compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states, prefill,
-                                          iterations)
+    compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states,
+                                          agent.prefill_iterations, iterations)
     spi = agent.steps_per_iteration
     return {"variant": variant, "learner": learner, "worlds": worlds, "preset": preset,
             "devices": devices, "steps_per_iteration": spi, "iterations": iterations,
@@ -196,9 +196,8 @@ def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int
                    for s in range(members)]
     ts, states = sweep.init_members(agent, lambda k: wrappers.batch_reset(env, k, worlds),
                                     member_list)
-    prefill = (sweep.batched_prefill(agent, step), 1) if learner == "sac" else (None, 0)
     compile_s, elapsed = _time_iterations(sweep.batched_iteration(agent, step), ts, states,
-                                          prefill, iterations)
+                                          agent.prefill_iterations, iterations)
     total = members * agent.steps_per_iteration * iterations / elapsed
     return {"variant": variant, "learner": learner, "members": members, "worlds": worlds,
             "preset": preset, "train_steps_per_s": total, "per_member_steps_per_s":

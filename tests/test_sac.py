@@ -88,12 +88,43 @@ def test_tiny_sac_improves_return():
     reset, step = _point_env(cfg.worlds)
     sac = SAC(cfg, obs_size=2, action_size=2, total_iterations=40)
     ts, env_state = sac.init(jax.random.PRNGKey(0)), reset(jax.random.PRNGKey(1))
-    prefill, iteration = sac.make_prefill(step), sac.make_iteration(step)
+    iteration = sac.make_iteration(step)
     for _ in range(sac.prefill_iterations):
-        ts, env_state = prefill(ts, env_state)
+        ts, env_state, _ = iteration(ts, env_state)
     rewards = []
     for _ in range(40):
         ts, env_state, metrics = iteration(ts, env_state)
         rewards.append(float(metrics["train/reward_per_step"]))
     assert np.mean(rewards[-5:]) > 0.5 * np.mean(rewards[:5]), rewards  # rewards are negative
     assert int(ts.replay.size) == min(cfg.buffer_size, (40 + sac.prefill_iterations) * 64)
+
+
+def test_warm_up_collects_without_updates_in_the_same_program():
+    cfg = SACConfig.tiny(learning_starts=128)  # 16 worlds x 4 steps: 2 collect-only iterations
+    reset, step = _point_env(cfg.worlds)
+    sac = SAC(cfg, obs_size=2, action_size=2, total_iterations=4)
+    ts, env_state = sac.init(jax.random.PRNGKey(0)), reset(jax.random.PRNGKey(1))
+    iteration = sac.make_iteration(step)
+    params = ts.actor, ts.q
+    for i in range(sac.prefill_iterations):
+        ts, env_state, m = iteration(ts, env_state)
+        assert int(ts.replay.size) == (i + 1) * 64 and int(ts.iteration) == 0
+        assert _same(params, (ts.actor, ts.q)) and float(m["train/q_loss"]) == 0.0
+    actions = np.asarray(ts.replay.data["action"][:128])
+    assert actions.min() < -0.9 and actions.max() > 0.9  # uniform in [-1, 1], not the policy's
+    ts, env_state, m = iteration(ts, env_state)
+    assert int(ts.iteration) == 1 and not _same(params, (ts.actor, ts.q))
+    assert float(m["train/q_loss"]) > 0.0
+    # a resume that dropped the buffer refills it with the policy (iteration > 0), not counted
+    refill = ts.replace(replay=sac.init(jax.random.PRNGKey(0)).replay)
+    refill, _, _ = iteration(refill, env_state)
+    assert int(refill.iteration) == 1 and int(refill.replay.size) == 64
+    mean, _ = sac.actor.apply(refill.actor, refill.norm(refill.replay.data["obs"][:64]))
+    # policy samples: tanh of a Gaussian around the actor's mean, not uniform
+    assert np.corrcoef(np.tanh(np.asarray(mean)).ravel(),
+                       np.asarray(refill.replay.data["action"][:64]).ravel())[0, 1] > 0.2
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(x, y) for x, y in
+               zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))

@@ -22,9 +22,9 @@ SCRIPT = textwrap.dedent("""
             ts, env = learner.init(jax.random.PRNGKey(0)), reset(jax.random.PRNGKey(1))
             if mesh is not None:
                 ts, env = sharding.place(ts, env, mesh, worlds=8)
-            if learner.name == "sac":
-                ts, env = learner.make_prefill(step)(ts, env)
             it = learner.make_iteration(step)
+            for _ in range(learner.prefill_iterations):
+                ts, env, _ = it(ts, env)
             for _ in range(3):
                 ts, env, m = it(ts, env)
             return ts, env, m

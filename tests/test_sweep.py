@@ -18,11 +18,9 @@ def _single(learner_cls, cfg, member, reset, step, iterations):
                                                        if k != "seed"}), 2, 2)
     key_learner, key_env = jax.random.split(jax.random.PRNGKey(member["seed"]))
     ts, env_state = learner.init(key_learner), reset(key_env)
-    if learner.name == "sac":
-        prefill = learner.make_prefill(step)
-        for _ in range(learner.prefill_iterations):
-            ts, env_state = prefill(ts, env_state)
     iteration = learner.make_iteration(step)
+    for _ in range(learner.prefill_iterations):
+        ts, env_state, _ = iteration(ts, env_state)
     for _ in range(iterations):
         ts, env_state, metrics = iteration(ts, env_state)
     return ts, metrics
@@ -30,11 +28,9 @@ def _single(learner_cls, cfg, member, reset, step, iterations):
 
 def _batched(learner, member_list, reset, step, iterations):
     ts, env_state = sweep.init_members(learner, reset, member_list)
-    if learner.name == "sac":
-        prefill = sweep.batched_prefill(learner, step)
-        for _ in range(learner.prefill_iterations):
-            ts, env_state = prefill(ts, env_state)
     iteration = sweep.batched_iteration(learner, step)
+    for _ in range(learner.prefill_iterations):
+        ts, env_state, _ = iteration(ts, env_state)
     for _ in range(iterations):
         ts, env_state, metrics = iteration(ts, env_state)
     return ts, metrics

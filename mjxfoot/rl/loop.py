@@ -295,7 +295,7 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
     iteration, compile_s = compile_fn(learner.make_iteration(env_step), run.ts, run.env_state,
                                       key=_compile_key(run, "iteration"))
     perf = {"perf/compile_s": compile_s}
-    _fill_replay(run, env_step, perf)
+    _fill_replay(run, iteration)
     evaluator = None
     if cfg.eval_worlds > 0:
         evaluator, perf["perf/eval_compile_s"] = compile_fn(
@@ -339,21 +339,16 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
     return metrics
 
 
-def _fill_replay(run: Run, env_step, perf: dict) -> None:
-    """SAC: random-action prefill before learning, or a policy refill after a resume that did
-    not keep the buffer. PPO has nothing to fill."""
+def _fill_replay(run: Run, iteration) -> None:
+    """SAC: collect-only iterations of the same compiled program until the buffer holds
+    `learning_starts` transitions (random actions in a fresh run, the policy after a resume that
+    did not keep the buffer). PPO has nothing to fill."""
     learner = run.learner
     if learner.name != "sac":
         return
     need = learner.prefill_iterations - int(run.ts.replay.size) // learner.steps_per_iteration
-    if need <= 0:
-        return
-    random = int(run.ts.iteration) == 0
-    prefill, perf["perf/prefill_compile_s"] = compile_fn(
-        learner.make_prefill(env_step, random=random), run.ts, run.env_state,
-        key=_compile_key(run, f"prefill{random}"))
-    for _ in range(need):
-        run.ts, run.env_state = prefill(run.ts, run.env_state)
+    for _ in range(max(0, need)):
+        run.ts, run.env_state, _ = iteration(run.ts, run.env_state)
 
 
 def _reward_terms(env_state) -> dict:

@@ -181,16 +181,15 @@ class SAC:
                         q_target=q_target)
         return ts, {**mq, **mpi, "train/alpha": jnp.exp(ts.log_alpha)}
 
-    def collect(self, ts: SACState, env_state, env_step, key, random: bool = False):
-        """`unroll` steps of all worlds into the buffer; random=True samples uniform latents."""
+    def collect(self, ts: SACState, env_state, env_step, key, random=False):
+        """`unroll` steps of all worlds into the buffer; `random` (a traced bool) samples uniform
+        latents instead of the policy's."""
         amp = self.amplitude(ts)
 
         def one(state, k):
-            if random:
-                latent = jax.random.uniform(k, (state.obs.shape[0], self.latent_size),
-                                            minval=-1.0, maxval=1.0)
-            else:
-                latent = self.sample(ts.actor, ts.norm, state.obs, k)[0]
+            uniform = jax.random.uniform(k, (state.obs.shape[0], self.latent_size),
+                                         minval=-1.0, maxval=1.0)
+            latent = jnp.where(random, uniform, self.sample(ts.actor, ts.norm, state.obs, k)[0])
             nxt = env_step(state, self.action_map(latent, amp))
             tr = {"obs": state.obs, "action": latent, "reward": nxt.reward,
                   "terminated": nxt.terminated.astype(jnp.float32),
@@ -202,33 +201,43 @@ class SAC:
         ts = ts.replace(replay=ts.replay.insert(flat), norm=ts.norm.update(traj["obs"]))
         return ts, env_state, traj
 
-    def make_prefill(self, env_step, random: bool = True):
-        """A jitted (train state, env state) -> same, collecting without updates: uniform random
-        latents before learning starts, the current policy when refilling after a resume."""
-        def prefill(ts: SACState, env_state):
-            key, k = jax.random.split(ts.key)
-            ts, env_state, _ = self.collect(ts.replace(key=key), env_state, env_step, k,
-                                            random=random)
-            return ts, env_state
-
-        return jax.jit(prefill)
-
     @property
     def prefill_iterations(self) -> int:
+        """Collect-only iterations before the first update (`learning_starts` transitions)."""
         return math.ceil(self.config.learning_starts / self.steps_per_iteration)
 
+    @property
+    def fill_target(self) -> int:
+        return min(self.prefill_iterations * self.steps_per_iteration, self.config.buffer_size)
+
+    def _updates(self, ts: SACState, key) -> tuple[SACState, dict]:
+        ts, metrics = jax.lax.scan(lambda s, k: self.update(s, k), ts,
+                                   jax.random.split(key, self.config.updates))
+        return ts, jax.tree.map(jnp.mean, metrics)
+
+    def _no_updates(self, ts: SACState, key) -> tuple[SACState, dict]:
+        shapes = jax.eval_shape(self._updates, ts, key)[1]
+        return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
     def make_iteration(self, env_step):
-        """A jitted (train state, env state) -> (train state, env state, metrics)."""
+        """A jitted (train state, env state) -> (train state, env state, metrics).
+
+        The warm-up is the same compiled program (one compile instead of two, each dominated by
+        the env's unrolled steps): while the buffer holds fewer than `fill_target` transitions an
+        iteration only collects, with uniform random latents in a fresh run (iteration 0) or the
+        policy when refilling after a resume that did not keep the buffer, and is not counted.
+        """
         def iteration(ts: SACState, env_state):
+            learn = ts.replay.size >= self.fill_target
             key, k_roll, k_upd = jax.random.split(ts.key, 3)
-            ts, env_state, traj = self.collect(ts.replace(key=key), env_state, env_step, k_roll)
-            ts, metrics = jax.lax.scan(lambda s, k: self.update(s, k), ts,
-                                       jax.random.split(k_upd, self.config.updates))
-            metrics = {**jax.tree.map(jnp.mean, metrics),
+            ts, env_state, traj = self.collect(ts.replace(key=key), env_state, env_step, k_roll,
+                                               random=(ts.iteration == 0) & ~learn)
+            ts, metrics = jax.lax.cond(learn, self._updates, self._no_updates, ts, k_upd)
+            metrics = {**metrics,
                        "train/reward_per_step": jnp.mean(traj["reward"]),
                        "train/terminations": jnp.sum(traj["terminated"]),
                        "perf/nonfinite_resets": jnp.sum(traj["nonfinite"]),
                        "train/dynsyn_amplitude": self.amplitude(ts)}
-            return ts.replace(iteration=ts.iteration + 1), env_state, metrics
+            return ts.replace(iteration=ts.iteration + learn.astype(jnp.int32)), env_state, metrics
 
         return jax.jit(iteration)

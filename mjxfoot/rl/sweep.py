@@ -88,10 +88,6 @@ def batched_iteration(learner, env_step):
     return jax.jit(jax.vmap(learner.make_iteration(env_step)))
 
 
-def batched_prefill(learner, env_step):
-    return jax.jit(jax.vmap(learner.make_prefill(env_step)))
-
-
 def summarize(history: list[dict], evals: dict | None, member_list: list[dict],
               last: int = 5) -> list[dict]:
     """Per member: its settings, the mean of the last `last` iterations' reward per step, and
@@ -213,11 +209,10 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
     if ckpt.latest_step() is not None:
         ts, env_state, counters, _ = ckpt.restore(ts, env_state, counters)
     step = wrappers.batch_step(env)
-    if learner.name == "sac" and int(ts.iteration[0]) == 0 and int(ts.replay.size[0]) == 0:
-        prefill = batched_prefill(learner, step)
-        for _ in range(learner.prefill_iterations):
-            ts, env_state = prefill(ts, env_state)
     iteration, compile_s = loop.compile_fn(batched_iteration(learner, step), ts, env_state)
+    if learner.name == "sac" and int(ts.iteration[0]) == 0 and int(ts.replay.size[0]) == 0:
+        for _ in range(learner.prefill_iterations):  # collect-only: the same program
+            ts, env_state, _ = iteration(ts, env_state)
     log = gdir / "sweep_metrics.jsonl"
     start, wall = int(ts.iteration[0]), float(counters["wall_s"])
     _truncate_log(log, start)
