@@ -5,9 +5,7 @@
 # .devshared/models/ (ignored through .git/info/exclude) and carry it.
 # Each part has its own time limit and saves after every measurement, so a cut keeps results.
 set -uo pipefail
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache
-[ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
+source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT/gpu.txt"
 if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settings / precision
@@ -22,21 +20,21 @@ if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settin
 fi
 if [ "${RIGID_S:-200}" -gt 0 ]; then
   timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
-    --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
+    --impl "${IMPL:-jax}" --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
   echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
 fi
 if [ "${FLEX_S:-330}" -gt 0 ]; then
   timeout "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
-    --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
+    --impl "${IMPL:-jax}" --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
   echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
 fi
 if [ "${ENV_S:-0}" -gt 0 ]; then
-  timeout "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
+  timeout "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" --impl "${ENV_IMPL:-${IMPL:-jax}}" \
     --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env.json" > "$OUT/bench_env.log" 2>&1
   echo "env rc=$?"; tail -c 1500 "$OUT/bench_env.log"
 fi
 if [ "${TRAIN_S:-0}" -gt 0 ]; then
-  timeout "$TRAIN_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
+  timeout "$TRAIN_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" --impl "${IMPL:-jax}" \
     --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" --steps 3 \
     --out "$OUT/bench_train.json" > "$OUT/bench_train.log" 2>&1
   echo "train rc=$?"; tail -c 1500 "$OUT/bench_train.log"

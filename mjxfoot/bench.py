@@ -14,7 +14,8 @@ import mujoco
 import numpy as np
 
 from mjxfoot.mjx_import import mjx
-from mjxfoot.model.build import BuiltModel, build, to_mjx
+from mjxfoot.model import backend
+from mjxfoot.model.build import BuiltModel, build, physics_model, to_mjx
 
 
 def _timed_twice(run, *args):
@@ -35,14 +36,17 @@ def constraint_sizes(built: BuiltModel) -> dict:
             "constraint_rows": int(d._impl.efc_J.shape[0]), "equality_rows": int(built.model.neq)}
 
 
-def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed: int = 0) -> dict:
-    mx = to_mjx(built)
+def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed: int = 0,
+                         impl: str = "jax") -> dict:
+    mx = to_mjx(built, impl)
+    model = physics_model(built, impl)
     key = jax.random.split(jax.random.PRNGKey(seed), worlds)
     q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
     nu = built.model.nu
+    template = backend.make_data(model, impl, worlds)
 
     def init(k):
-        return mjx.make_data(mx).replace(qpos=q0, ctrl=jax.random.uniform(k, (nu,)))
+        return template.replace(qpos=q0, ctrl=jax.random.uniform(k, (nu,)))
 
     @jax.jit
     def run(d):
@@ -52,7 +56,7 @@ def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed:
 
     d2, compile_and_first, elapsed = _timed_twice(run, jax.jit(jax.vmap(init))(key))
     finite = bool(jnp.all(jnp.isfinite(d2.qpos)))
-    return {"worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / elapsed,
+    return {"impl": impl, "worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / elapsed,
             "run_s": elapsed, "compile_s": max(compile_and_first - elapsed, 0.0), "finite": finite}
 
 
@@ -78,7 +82,7 @@ def gpu_memory_bytes() -> int | None:
 
 
 def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("rigid", "flex"),
-              save=lambda result: None):
+              save=lambda result: None, impls=("jax",)):
     """The whole benchmark as one JSON-ready dict; `save(partial)` after each measurement, so a
     run cut short by a time limit keeps what it measured."""
     out = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
@@ -89,28 +93,31 @@ def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("
     for variant in variants:
         built = build(variant)
         rows = out["mjx"][variant] = [constraint_sizes(built)]
-        for n in worlds:
-            try:
-                rows.append(mjx_steps_per_second(built, n, steps))
-                rows[-1]["peak_memory_bytes"] = gpu_memory_bytes()
-            except Exception as err:  # out of device memory ends the sweep for this variant
-                rows.append({"worlds": n, "error": f"{type(err).__name__}: {str(err)[:200]}"})
-                break
-            finally:
-                save(out)
+        for impl in impls:
+            for n in worlds:
+                try:
+                    rows.append(mjx_steps_per_second(built, n, steps, impl=impl))
+                    rows[-1]["peak_memory_bytes"] = gpu_memory_bytes()
+                except Exception as err:  # out of device memory ends this backend's sweep
+                    rows.append({"impl": impl, "worlds": n,
+                                 "error": f"{type(err).__name__}: {str(err)[:200]}"})
+                    break
+                finally:
+                    save(out)
     if "flex" in out["mjx"]:
         best = max((r.get("steps_per_s", 0) for r in out["mjx"]["flex"][1:]), default=0)
         out["flex_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]
     return out
 
 
-def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int = 0) -> dict:
+def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int = 0,
+                         impl: str = "jax") -> dict:
     """Control steps per second of the batched imitation env (auto-reset) under random actions."""
     from mjxfoot.envs import wrappers
     from mjxfoot.envs.config import EnvConfig
     from mjxfoot.envs.imitation import ImitationEnv
 
-    env = ImitationEnv(EnvConfig(variant=variant))
+    env = ImitationEnv(EnvConfig(variant=variant, impl=impl))
     step = wrappers.batch_step(env)
 
     @jax.jit
@@ -125,20 +132,20 @@ def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int =
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
     carry, first, elapsed = _timed_twice(run, states, jax.random.PRNGKey(seed + 1))
     resets = float(jnp.sum(carry[0].metrics["perf/nonfinite_resets"]))
-    return {"variant": variant, "worlds": worlds, "steps": steps,
+    return {"variant": variant, "impl": impl, "worlds": worlds, "steps": steps,
             "control_steps_per_s": worlds * steps / elapsed, "compile_s": max(first - elapsed, 0),
             "run_s": elapsed, "nonfinite_resets_last_step": resets,
             "peak_memory_bytes": gpu_memory_bytes()}
 
 
-def _bench_learner(variant: str, learner: str, worlds: int, preset: str):
+def _bench_learner(variant: str, learner: str, worlds: int, preset: str, impl: str = "jax"):
     """(env, learner, batched env step) as `mjxfoot train` builds them, at `worlds` worlds."""
     from mjxfoot.envs import wrappers
     from mjxfoot.envs.imitation import ImitationEnv
     from mjxfoot.rl import dynsyn, loop
     from mjxfoot.rl.config import resolve
 
-    cfg = resolve(preset, variant, learner, (f"{learner}.worlds={worlds}",))
+    cfg = resolve(preset, variant, learner, (f"{learner}.worlds={worlds}", f"env.impl={impl}"))
     env = ImitationEnv(cfg.env)
     amap = dynsyn.ActionMap.dynsyn(dynsyn.grouping_for(env.built, cfg.dynsyn), cfg.dynsyn)
     agent, _ = loop.make_learner(cfg, env.obs_size, env.action_size, amap)
@@ -163,14 +170,15 @@ def _time_iterations(iteration, ts, states, fills: int, iterations: int) -> tupl
 
 
 def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: int = 3,
-                           preset: str = "paper", seed: int = 0, devices: int = 1) -> dict:
+                           preset: str = "paper", seed: int = 0, devices: int = 1,
+                           impl: str = "jax") -> dict:
     """End-to-end training throughput (simulation + learning): env control steps per second of
     the jitted training iteration, compile timed apart; `devices` > 1 splits the worlds over
     that many devices (`mjxfoot.rl.sharding`, as `mjxfoot train` does)."""
     from mjxfoot.envs import wrappers
     from mjxfoot.rl import sharding
 
-    env, agent, step = _bench_learner(variant, learner, worlds, preset)
+    env, agent, step = _bench_learner(variant, learner, worlds, preset, impl)
     ts = agent.init(jax.random.PRNGKey(seed))
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
     if devices > 1:
@@ -178,8 +186,9 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
     compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states,
                                           agent.prefill_iterations, iterations)
     spi = agent.steps_per_iteration
-    return {"variant": variant, "learner": learner, "worlds": worlds, "preset": preset,
-            "devices": devices, "steps_per_iteration": spi, "iterations": iterations,
+    return {"variant": variant, "impl": impl, "learner": learner, "worlds": worlds,
+            "preset": preset, "devices": devices, "steps_per_iteration": spi,
+            "iterations": iterations,
             "train_steps_per_s": spi * iterations / elapsed, "compile_s": compile_s,
             "run_s": elapsed, "peak_memory_bytes": gpu_memory_bytes()}
 

@@ -68,9 +68,14 @@ def cmd_validate_mjx(args) -> dict:
     from mjxfoot.validate.mjx_parity import rollout_report, tendon_report
 
     setup_jax()
-    built = build("rigid", model_dir=args.model_dir)
-    return {"tendons": tendon_report(built.mjx_model, args.poses),
-            "rollout": rollout_report(built.mjx_model, args.steps)}
+    out = {}
+    for variant in args.variants.split(","):
+        built = build(variant, model_dir=args.model_dir)
+        for impl in args.impl.split(","):
+            out[f"{variant}/{impl}"] = {
+                "tendons": tendon_report(built.mjx_model, args.poses, impl=impl),
+                "rollout": rollout_report(built.mjx_model, args.steps, impl=impl)}
+    return out
 
 
 def cmd_bench(args) -> dict:
@@ -101,11 +106,13 @@ def cmd_bench(args) -> dict:
         rows = []
         for learner in args.learners.split(","):
             for variant in args.variants.split(","):
-                for n in worlds:
-                    for k in (int(x) for x in args.devices.split(",")):
-                        rows.append(train_steps_per_second(variant, learner, n * k, args.steps,
-                                                           args.preset, devices=k))
-                        save({"train": rows})
+                for impl in args.impl.split(","):
+                    for n in worlds:
+                        for k in (int(x) for x in args.devices.split(",")):
+                            rows.append(train_steps_per_second(
+                                variant, learner, n * k, args.steps, args.preset, devices=k,
+                                impl=impl))
+                            save({"train": rows})
         return {"train": rows}
     if args.profile:
         return _bench_profile(args, worlds, save)
@@ -114,11 +121,13 @@ def cmd_bench(args) -> dict:
 
         rows = []
         for variant in args.variants.split(","):
-            for n in worlds:
-                rows.append(env_steps_per_second(variant, n, args.steps))
-                save({"env": rows})
+            for impl in args.impl.split(","):
+                for n in worlds:
+                    rows.append(env_steps_per_second(variant, n, args.steps, impl=impl))
+                    save({"env": rows})
         return {"env": rows}
-    return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")), save)
+    return run_bench(worlds, args.steps, args.c_seconds, tuple(args.variants.split(",")), save,
+                     impls=tuple(args.impl.split(",")))
 
 
 def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
@@ -313,6 +322,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--model-dir", default=None)
     s.add_argument("--poses", type=int, default=64)
     s.add_argument("--steps", type=int, default=50)
+    s.add_argument("--variants", default="rigid", help="comma-separated: rigid, flex")
+    s.add_argument("--impl", default="jax", help="MJX backend(s), comma-separated: jax, warp")
     s.set_defaults(fn=cmd_validate_mjx)
     s = sub.add_parser("retarget", help="markers, SMPL joints or a qpos clip -> a clip (.npz)")
     s.add_argument("input")
@@ -332,6 +343,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--steps", type=int, default=50)
     s.add_argument("--c-seconds", type=float, default=2.0)
     s.add_argument("--variants", default="rigid,flex")
+    s.add_argument("--impl", default="jax",
+                   help="MJX backend(s), comma-separated: jax, warp (MuJoCo Warp; "
+                        "mjxfoot.model.backend)")
     s.add_argument("--env", action="store_true",
                    help="time the batched imitation env (control steps/s) instead of physics")
     s.add_argument("--train", action="store_true",

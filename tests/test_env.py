@@ -8,6 +8,7 @@ import pytest
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.model import backend
 
 WORLDS = 2
 
@@ -84,3 +85,20 @@ def test_termination_and_truncation_flags(env, fns):
     fell = fns["step"](state.replace(data=state.data.replace(qpos=low)), jnp.zeros(100))
     assert bool(fell.terminated) and not bool(fell.truncated)
     assert float(fell.metrics["reward/healthy"]) == 0.0
+
+
+@pytest.mark.skipif(not backend.warp_installed(), reason="warp-lang not installed")
+def test_warp_env_agrees_with_the_jax_env_on_a_control_step(env, fns, model_dir):
+    """impl=warp (MuJoCo Warp) and impl=jax from the same reset: same dynamics and reward (the
+    JAX side through the module's compiled single-world functions)."""
+    warp_env = ImitationEnv(EnvConfig.tiny(impl="warp"), model_dir=model_dir)
+    keys, a = jax.random.split(jax.random.PRNGKey(1), WORLDS), jnp.full(env.action_size, -0.5)
+    base = warp_env.initial_data(WORLDS)
+    s = jax.jit(jax.vmap(lambda k: warp_env.reset(k, base)))(keys)
+    theirs = jax.jit(jax.vmap(warp_env.step, in_axes=(0, None)))(s, a)
+    for i in range(WORLDS):
+        start = fns["reset"](keys[i])
+        np.testing.assert_allclose(s.obs[i], start.obs, atol=1e-3)
+        ours = fns["step"](start, a)
+        np.testing.assert_allclose(theirs.data.qpos[i], ours.data.qpos, atol=5e-3)
+        np.testing.assert_allclose(theirs.reward[i], ours.reward, rtol=2e-2)

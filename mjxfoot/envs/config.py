@@ -20,6 +20,8 @@ class RewardWeights:
 class EnvConfig:
     variant: str = "rigid"
     """'rigid' or 'flex' (flex-native is MuJoCo C only)."""
+    impl: str = "jax"
+    """MJX backend: 'jax' (MJX's JAX backend) or 'warp' (MuJoCo Warp; `mjxfoot.model.backend`)."""
     clip: str = "models/clips/opensim_walk_cycle.npz"
     """Reference clip (the clip format of mjxfoot.retarget.clip); it loops."""
     ctrl_dt: float = 0.02

@@ -17,7 +17,8 @@ from mjxfoot.envs import rewards
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.envs.reference import from_clip, lookup, phase
 from mjxfoot.mjx_import import mjx
-from mjxfoot.model.build import build, to_mjx
+from mjxfoot.model import backend
+from mjxfoot.model.build import build, physics_model, to_mjx
 from mjxfoot.retarget.clip import load_clip
 
 QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
@@ -34,6 +35,17 @@ class State:
     info: dict  # step, t0 (reference time at reset), key
 
 
+def _subtree_mask(m, root: int):
+    """[nbody] 1 for `root` and its descendants."""
+    mask = [0.0] * m.nbody
+    for b in range(m.nbody):
+        a = b
+        while a > 0 and a != root:
+            a = int(m.body_parentid[a])
+        mask[b] = float(a == root)
+    return mask
+
+
 def excitation(action, xp=jnp):
     """Env action in [-1, 1] -> muscle excitation (ctrl) in [0, 1]."""
     return xp.clip((action + 1.0) * 0.5, 0.0, 1.0)
@@ -47,8 +59,10 @@ class ImitationEnv:
         MuJoCo C data (`mjxfoot.play`), which is how `flex-native` runs a policy."""
         self.config = config
         self.built = build(config.variant, model_dir=model_dir)
-        self.mx = to_mjx(self.built) if mjx_model else None
+        self.mx = to_mjx(self.built, config.impl) if mjx_model else None
         m = self.built.model
+        self._initial = backend.make_data(physics_model(self.built, config.impl),
+                                          config.impl) if mjx_model else None
         self.skeletal_names = self.built.skeletal_joint_names
         self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)
         self.skel_q = jnp.asarray(self.built.skeletal_qpos)
@@ -61,6 +75,9 @@ class ImitationEnv:
         self.not_forward = jnp.asarray([i for i in range(len(self.skeletal_names))
                                         if i != self.forward])
         self.pelvis = m.body(c.ROOT_BODY).id
+        self._subtree = jnp.asarray(_subtree_mask(m, self.pelvis))
+        self._body_mass = jnp.asarray(m.body_mass, jnp.float32)
+        self._body_root = jnp.asarray(m.body_rootid)
         self.peak_force = jnp.asarray(m.actuator_gainprm[:, 2], jnp.float32)
         self.obs_layout = self._layout()
         self.obs_size = max(s.stop for s in self.obs_layout.values())
@@ -85,11 +102,20 @@ class ImitationEnv:
     def _time(self, info) -> jnp.ndarray:
         return info["t0"] + info["step"] * self.config.ctrl_dt
 
-    def reset(self, key: jax.Array) -> State:
+    def initial_data(self, worlds: int = 1) -> mjx.Data:
+        """A world's initial Data, with backend buffers for `worlds` worlds (warp's contacts)."""
+        return backend.make_data(physics_model(self.built, self.config.impl), self.config.impl,
+                                 worlds)
+
+    def reset(self, key: jax.Array, base: mjx.Data | None = None) -> State:
+        """A fresh world at a random reference phase. `base`: a Data whose backend buffers the
+        new world uses (a batch's, from `initial_data(worlds)` or the running state); its
+        per-world fields are all replaced."""
         key, k_phase = jax.random.split(key)
         t0 = jax.random.uniform(k_phase, (), minval=0.0, maxval=self.ref.period)
         q_ref, v_ref = lookup(self.ref, t0)
-        data = mjx.make_data(self.mx)
+        data = self._initial if base is None else base.where(jnp.bool_(True), backend.make_data(
+            physics_model(self.built, self.config.impl), self.config.impl, like=base))
         data = data.replace(qpos=data.qpos.at[self.skel_q].set(q_ref),
                             qvel=data.qvel.at[self.skel_v].set(v_ref))
         data = mjx.forward(self.mx, data)
@@ -149,7 +175,13 @@ class ImitationEnv:
             rms > cfg.max_tracking_rms)
 
     def _com_vel(self, data) -> jnp.ndarray:
-        return mjx.subtree_vel(self.mx, data)._impl.subtree_linvel[self.pelvis]
+        """Linear velocity of the pelvis subtree's centre of mass (MuJoCo's subtree_linvel),
+        from public Data fields so every backend gives it: each body's COM velocity from its
+        com-based spatial velocity `cvel` (rotation; translation at its tree's subtree_com)."""
+        offset = data.xipos - data.subtree_com[self._body_root]
+        v = data.cvel[:, 3:] + jnp.cross(data.cvel[:, :3], offset)
+        w = self._body_mass * self._subtree
+        return jnp.sum(w[:, None] * v, axis=0) / jnp.sum(w)
 
     def _obs(self, data, info) -> jnp.ndarray:
         q, v = data.qpos[self.skel_q], data.qvel[self.skel_v]

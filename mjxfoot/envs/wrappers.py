@@ -26,13 +26,13 @@ def auto_reset_step(env: ImitationEnv, state: State, action: jnp.ndarray) -> Sta
     nxt = env.step(state, action)
     nonfinite = ~_finite(nxt)
     key, k_reset = jax.random.split(state.info["key"])
-    fresh = env.reset(k_reset)
+    fresh = env.reset(k_reset, nxt.data)
     done = nxt.terminated | nxt.truncated | nonfinite
 
     def pick(a, b):
         return jnp.where(done, a, b)
 
-    data = jax.tree.map(pick, fresh.data, nxt.data)
+    data = nxt.data.where(done, fresh.data)  # per-world fields (warp's contacts are the batch's)
     info = {"step": pick(fresh.info["step"], nxt.info["step"]),
             "t0": pick(fresh.info["t0"], nxt.info["t0"]), "key": key,
             "final_obs": jnp.where(nonfinite, fresh.obs, nxt.obs)}
@@ -44,7 +44,8 @@ def auto_reset_step(env: ImitationEnv, state: State, action: jnp.ndarray) -> Sta
 
 def batch_reset(env: ImitationEnv, key: jax.Array, worlds: int) -> State:
     """[worlds] states; info carries `final_obs` so reset and step states share one structure."""
-    states = jax.vmap(env.reset)(jax.random.split(key, worlds))
+    base = env.initial_data(worlds)
+    states = jax.vmap(lambda k: env.reset(k, base))(jax.random.split(key, worlds))
     info = {**states.info, "final_obs": states.obs}
     metrics = {**states.metrics, "perf/nonfinite_resets": jnp.zeros(worlds)}
     return states.replace(info=info, metrics=metrics)

@@ -19,6 +19,7 @@ import numpy as np
 
 from mjxfoot import constants as c
 from mjxfoot.errors import MjxfootError, UnsupportedFeatureError
+from mjxfoot.model import backend
 from mjxfoot.model import foot_mesh as fm
 from mjxfoot.model import musculoskeletal as ms
 from mjxfoot.model.flex_mjx import add_mjx_foot
@@ -201,12 +202,20 @@ def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
             f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
 
 
-def to_mjx(built: BuiltModel):
-    """The MJX model of a built variant (raises UnsupportedFeatureError for flex-native)."""
+def to_mjx(built: BuiltModel, impl: str = "jax"):
+    """The MJX model of a built variant on backend `impl` (`mjxfoot.model.backend`); raises
+    UnsupportedFeatureError for flex-native or a feature the backend lacks."""
     check_mjx_supported(built.model, f"variant {built.variant!r}")
-    from mjxfoot.mjx_import import mjx
+    return backend.put_model(physics_model(built, impl), impl, f"variant {built.variant!r}")
 
-    try:
-        return mjx.put_model(built.mjx_model if built.mjx_model is not None else built.model)
-    except NotImplementedError as err:
-        raise UnsupportedFeatureError(f"variant {built.variant!r}: MJX rejects it: {err}") from err
+
+def physics_model(built: BuiltModel, impl: str = "jax") -> mujoco.MjModel:
+    """The MjModel `to_mjx(built, impl)` simulates (warp's `make_data` needs it too)."""
+    key = (id(built), impl)
+    if key not in _PHYSICS:
+        lean = built.mjx_model if built.mjx_model is not None else built.model
+        _PHYSICS[key] = (built, backend.physics_model(lean, impl))
+    return _PHYSICS[key][1]
+
+
+_PHYSICS: dict = {}  # (built, impl) -> the backend's MjModel; holds `built` so ids stay unique

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from mjxfoot.mjx_import import mjx
+from mjxfoot.model import backend
 
 
 def random_poses(model: mujoco.MjModel, n: int, seed: int = 0, scale: float = 0.6) -> np.ndarray:
@@ -36,13 +37,17 @@ def tendon_lengths_c(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def tendon_lengths_mjx(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
-    mx = mjx.put_model(model)
+def tendon_lengths_mjx(model: mujoco.MjModel, poses: np.ndarray, impl: str = "jax") -> np.ndarray:
+    model = backend.physics_model(model, impl)
+    mx = backend.put_model(model, impl, "validate-mjx")
+    template = backend.make_data(model, impl, worlds=len(poses))
 
     @jax.jit
     @jax.vmap
     def lengths(q):
-        d = mjx.make_data(mx).replace(qpos=q)
+        d = template.replace(qpos=q)
+        if impl != "jax":  # the warp backend runs whole pipeline stages only
+            return mjx.forward(mx, d).ten_length
         d = mjx.kinematics(mx, d)
         d = mjx.com_pos(mx, d)
         return mjx.tendon(mx, d).ten_length
@@ -50,10 +55,11 @@ def tendon_lengths_mjx(model: mujoco.MjModel, poses: np.ndarray) -> np.ndarray:
     return np.asarray(lengths(jnp.asarray(poses, dtype=jnp.float32)))
 
 
-def tendon_report(model: mujoco.MjModel, n_poses: int = 32, seed: int = 0) -> dict:
+def tendon_report(model: mujoco.MjModel, n_poses: int = 32, seed: int = 0,
+                  impl: str = "jax") -> dict:
     """Worst absolute and relative tendon-length difference MJX vs C over random poses."""
     poses = random_poses(model, n_poses, seed)
-    ref, got = tendon_lengths_c(model, poses), tendon_lengths_mjx(model, poses)
+    ref, got = tendon_lengths_c(model, poses), tendon_lengths_mjx(model, poses, impl)
     err = np.abs(got - ref)
     worst = int(np.argmax(err.max(axis=0)))
     return {
@@ -77,27 +83,32 @@ def rollout_c(model: mujoco.MjModel, qpos0: np.ndarray, ctrls: np.ndarray) -> np
     return np.array(out)
 
 
-def rollout_mjx(model: mujoco.MjModel, qpos0: np.ndarray, ctrls: np.ndarray) -> np.ndarray:
-    mx = mjx.put_model(model)
+def rollout_mjx(model: mujoco.MjModel, qpos0: np.ndarray, ctrls: np.ndarray,
+                impl: str = "jax") -> np.ndarray:
+    model = backend.physics_model(model, impl)
+    mx = backend.put_model(model, impl, "validate-mjx")
+    template = backend.make_data(model, impl)
 
     @jax.jit
+    @jax.vmap  # a batch of one: the warp backend's calls are batched
     def run(q0, us):
         def body(d, u):
             d = mjx.step(mx, d.replace(ctrl=u))
             return d, d.qpos
 
-        return jax.lax.scan(body, mjx.make_data(mx).replace(qpos=q0), us)[1]
+        return jax.lax.scan(body, template.replace(qpos=q0), us)[1]
 
-    return np.asarray(run(jnp.asarray(qpos0, jnp.float32), jnp.asarray(ctrls, jnp.float32)))
+    q0, us = jnp.asarray(qpos0, jnp.float32)[None], jnp.asarray(ctrls, jnp.float32)[None]
+    return np.asarray(run(q0, us)[0])
 
 
 def rollout_report(model: mujoco.MjModel, steps: int = 50, seed: int = 0,
-                   qpos0: np.ndarray | None = None) -> dict:
+                   qpos0: np.ndarray | None = None, impl: str = "jax") -> dict:
     """MJX and C from the same state under the same random activations: qpos deviation over time."""
     rng = np.random.default_rng(seed)
     ctrls = rng.uniform(0.0, 1.0, (steps, model.nu)) if model.nu else np.zeros((steps, 0))
     q0 = model.key_qpos[0] if qpos0 is None else qpos0
-    ref, got = rollout_c(model, q0, ctrls), rollout_mjx(model, q0, ctrls)
+    ref, got = rollout_c(model, q0, ctrls), rollout_mjx(model, q0, ctrls, impl)
     dev = np.abs(got - ref).max(axis=1)
     return {"steps": steps, "max_qpos_dev": float(dev.max()), "final_qpos_dev": float(dev[-1]),
             "finite": bool(np.all(np.isfinite(got)))}

@@ -1,0 +1,118 @@
+"""Which MJX implementation simulates a variant: `jax` (MJX's JAX backend, the default, every
+platform) or `warp` (MuJoCo Warp through MJX: its own GPU kernels, also runs on the CPU).
+
+Both take the same lean MjModel and give an `mjx.Data` with the same public fields, so the env
+and the learners do not change. What differs, and is handled here:
+
+- Warp allocates contacts for all worlds at once (`naconmax` across the batch) and constraint
+  rows per world (`njmax`); both are sized from the JAX backend's per-world sizes for this model,
+  with a margin, so nothing is dropped. MuJoCo Warp warns when a buffer overflows.
+- Warp needs the sparse Jacobian above 60 DoFs (`flex` has 214); MuJoCo C gives the same
+  dynamics with either setting.
+- Data from warp must be merged with `Data.where` (its contact buffer has no world axis).
+- Warp is float32 only.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import functools
+import io
+
+import jax
+import mujoco
+
+from mjxfoot.errors import MjxfootError, UnsupportedFeatureError
+
+IMPLS = ("jax", "warp")
+CONTACT_MARGIN = 2
+"""Warp's contact buffer holds this many times the JAX backend's candidate contacts per world:
+MuJoCo's own collision functions (which Warp follows) may return more points per pair."""
+MIN_CONTACTS_PER_WORLD = 16
+ROW_MARGIN = 2
+
+
+def check_impl(impl: str) -> None:
+    if impl not in IMPLS:
+        raise MjxfootError(f"impl={impl!r}: choose one of {IMPLS}")
+    if impl == "warp" and not warp_installed():
+        raise MjxfootError("impl='warp' needs NVIDIA Warp: pip install 'mjxfoot[warp]' "
+                           "(warp-lang 1.18, the version mujoco-mjx 3.17 pins), or use impl=jax")
+
+
+@functools.cache
+def warp_installed() -> bool:
+    with contextlib.redirect_stdout(io.StringIO()):  # MJX prints when warp is absent
+        from mujoco.mjx import warp as mjx_warp
+    return bool(mjx_warp.WARP_INSTALLED)
+
+
+def physics_model(mjx_model: mujoco.MjModel, impl: str) -> mujoco.MjModel:
+    """The MjModel the backend is given (for warp, a copy with the sparse Jacobian if needed)."""
+    if impl != "warp" or mjx_model.nv <= 60:
+        return mjx_model
+    m = copy.deepcopy(mjx_model)
+    m.opt.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
+    return m
+
+
+def put_model(model: mujoco.MjModel, impl: str, name: str):
+    """`mjx.put_model` for `impl`; a feature the backend lacks raises UnsupportedFeatureError."""
+    check_impl(impl)
+    from mjxfoot.mjx_import import mjx
+
+    if impl == "warp":
+        _quiet_warp()
+    try:
+        mx = mjx.put_model(model, impl=impl)
+    except (NotImplementedError, ValueError) as err:
+        raise UnsupportedFeatureError(f"{name}: MJX ({impl}) rejects it: {err}") from err
+    if impl == "warp":  # keep the buffer-overflow warnings (dropped contacts or rows), not the
+        # solver's iteration-limit ones: 8 Newton iterations is the documented setting, and the
+        # JAX backend stops there silently too
+        from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType as O
+
+        keep = int(O.ALL & ~(O.ITERATIONS | O.LS_ITERATIONS))
+        mx = mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=keep)))
+    return mx
+
+
+@functools.cache
+def _quiet_warp() -> None:
+    import warp
+
+    warp.config.quiet = True  # no banner
+    warp.config.log_level = warp.LOG_WARNING  # nor a line per kernel module loaded
+
+
+@functools.cache  # MjModel hashes by identity
+def per_world_sizes(model: mujoco.MjModel) -> tuple[int, int]:
+    """(candidate contacts, constraint rows) per world, as the JAX backend allocates them."""
+    from mjxfoot.mjx_import import mjx
+
+    jax_model = copy.deepcopy(model)
+    jax_model.opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    d = mjx.make_data(mjx.put_model(jax_model))
+    return int(d._impl.contact.dist.shape[0]), int(d._impl.efc_J.shape[0])
+
+
+def make_data(model: mujoco.MjModel, impl: str, worlds: int = 1, like=None):
+    """One world's initial `mjx.Data`; for warp its contact buffer holds `worlds` worlds, or is
+    as large as `like`'s (a Data of the same batch: warp's buffer sizes are static metadata)."""
+    from mjxfoot.mjx_import import mjx
+
+    if impl == "jax":
+        return mjx.make_data(model)
+    if like is not None:
+        naconmax, njmax = like._impl.naconmax, like._impl.njmax
+    else:
+        contacts, rows = per_world_sizes(model)
+        naconmax = worlds * max(CONTACT_MARGIN * contacts, MIN_CONTACTS_PER_WORLD)
+        njmax = max(ROW_MARGIN * rows, 8)
+    return mjx.make_data(model, impl="warp", naconmax=naconmax, njmax=njmax)
+
+
+def where(done: jax.Array, fresh, current):
+    """`fresh` where `done`, else `current`, for either backend's Data."""
+    return current.where(done, fresh)
