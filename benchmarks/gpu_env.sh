@@ -20,4 +20,4 @@ elif [ -d .whl ]; then
 else
   echo "gpu_env.sh: only part of the pack is here (carry .devpack2 next, while warm)"; return 3 2>/dev/null || exit 3
 fi
-export PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache WARP_CACHE_PATH=/tmp/warpcache
+export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache WARP_CACHE_PATH=/tmp/warpcache

@@ -2,8 +2,11 @@
 # One device-tool call: install the carried wheels, then the model-stack benchmark.
 # Usage on the GPU machine (carry [".whl", ".devshared"]): bash benchmarks/gpu_run.sh
 # ../shared does not travel to the device: copy ../shared/models/ms-human-700 to
-# .devshared/models/ (ignored through .git/info/exclude) and carry it.
-# Each part has its own time limit and saves after every measurement, so a cut keeps results.
+# .devshared/models/ (ignored through .git/info/exclude) and carry it. For IMPL=warp (MuJoCo
+# Warp), carry the pack of benchmarks/gpu_bundle.sh instead: [".devpack1"] in the machine's first
+# call, [".devpack2"] in the next (while warm), then nothing (benchmarks/gpu_env.sh).
+# Each part has its own time limit and saves after every measurement, so a cut keeps results;
+# a part cut by its limit gets SIGABRT, so the log ends with every thread's Python stack (faulthandler).
 set -uo pipefail
 source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}
@@ -11,7 +14,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settings / precision
   for vw in ${PROFILE_VARIANTS:-rigid}; do  # VARIANT or VARIANT:WORLDS
     v=${vw%%:*}; w=${PROFILE_WORLDS:-8192}; [[ "$vw" == *:* ]] && w=${vw#*:}
-    timeout "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
+    timeout -s ABRT -k 10 "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
       --worlds "$w" --steps 50 --out "$OUT/profile_$v.json" \
       --profile-parts "${PROFILE_PARTS:-stages,env,settings}" ${PROFILE_SETTINGS:+--settings $PROFILE_SETTINGS} \
       > "$OUT/profile_$v.log" 2>&1
@@ -19,36 +22,36 @@ if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settin
   done
 fi
 if [ "${RIGID_S:-200}" -gt 0 ]; then
-  timeout "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
+  timeout -s ABRT -k 10 "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
     --impl "${IMPL:-jax}" --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
   echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
 fi
 if [ "${FLEX_S:-330}" -gt 0 ]; then
-  timeout "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
+  timeout -s ABRT -k 10 "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
     --impl "${IMPL:-jax}" --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
   echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
 fi
 if [ "${ENV_S:-0}" -gt 0 ]; then
-  timeout "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" --impl "${ENV_IMPL:-${IMPL:-jax}}" \
+  timeout -s ABRT -k 10 "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" --impl "${ENV_IMPL:-${IMPL:-jax}}" \
     --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env.json" > "$OUT/bench_env.log" 2>&1
   echo "env rc=$?"; tail -c 1500 "$OUT/bench_env.log"
 fi
 if [ "${TRAIN_S:-0}" -gt 0 ]; then
-  timeout "$TRAIN_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" --impl "${IMPL:-jax}" \
+  timeout -s ABRT -k 10 "$TRAIN_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" --impl "${IMPL:-jax}" \
     --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" --steps 3 \
     --out "$OUT/bench_train.json" > "$OUT/bench_train.log" 2>&1
   echo "train rc=$?"; tail -c 1500 "$OUT/bench_train.log"
 fi
 if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: warm-cache compile
   if [[ "${WARM_PARTS:-env,train}" == *env* ]]; then
-    timeout "$WARM_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
+    timeout -s ABRT -k 10 "$WARM_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
       --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env_warm.json" \
       > "$OUT/bench_env_warm.log" 2>&1
     echo "env warm rc=$?"
   fi
   if [[ "${WARM_PARTS:-env,train}" == *train* ]]; then
     t0=$(date +%s.%N)  # the whole process: imports, model build, reset, compile (cached), run
-    timeout "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
+    timeout -s ABRT -k 10 "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
       --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" \
       --steps 3 --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
     rc=$?; echo "train warm rc=$rc process_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")"
@@ -56,7 +59,7 @@ if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: w
   fi
 fi
 if [ "${SWEEP_S:-0}" -gt 0 ]; then  # how many vmapped runs fit, and the cost per run
-  timeout "$SWEEP_S" python3 -m mjxfoot.cli bench --sweep "${SWEEP_K:-1,4,16,64}" \
+  timeout -s ABRT -k 10 "$SWEEP_S" python3 -m mjxfoot.cli bench --sweep "${SWEEP_K:-1,4,16,64}" \
     --worlds "${SWEEP_WORLDS:-1024}" --learners ppo --variants rigid --steps 3 \
     --out "$OUT/bench_sweep.json" > "$OUT/bench_sweep.log" 2>&1
   echo "sweep rc=$?"; tail -c 600 "$OUT/bench_sweep.log"

@@ -1,16 +1,15 @@
 #!/bin/bash
 # One device-tool call = one training chunk that resumes where the last one stopped.
 # Here: keep each run as .devruns/NAME.tar.gz (ignored through .git/info/exclude); carry
-# [".whl", ".devshared", ".devruns"]; on the device:
+# [".whl", ".devshared", ".devruns"] (or, for impl=warp, the two-part pack of
+# benchmarks/gpu_bundle.sh in the machine's first two calls, then [".devruns"]); on the device:
 #   NAME=rigid-ppo STAGE=rigid LEARNER=ppo MINUTES=8 bash benchmarks/gpu_train.sh
 #   NAME=flex-ppo STAGE=flex LEARNER=ppo INIT=rigid-ppo MINUTES=8 bash benchmarks/gpu_train.sh
 # It unpacks .devruns/NAME.tar.gz if there (then --resume), trains at most MINUTES (compile
 # included), and packs the run back into $OUT/NAME.tar.gz (copy it to .devruns/ for the next
 # chunk) beside metrics.jsonl, policy.npz and the log. EXTRA passes more train flags.
 set -uo pipefail
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache
-[ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
+source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}; NAME=${NAME:?}; STAGE=${STAGE:-rigid}; LEARNER=${LEARNER:-ppo}
 mkdir -p /tmp/runs
 args=(--stage "$STAGE" --learner "$LEARNER" --preset paper --run-dir "/tmp/runs/$NAME"

@@ -33,6 +33,15 @@ MIN_CONTACTS_PER_WORLD = 16
 ROW_MARGIN = 2
 
 
+def gpu_impl() -> str:
+    """The backend for a GPU run: warp where it is installed and JAX sees one GPU (on one H100
+    it steps the rigid model 3.5x faster than the JAX backend, docs/benchmarks.md), else jax
+    (several devices: the worlds are split over them, which warp's batch-wide contact buffer
+    does not allow)."""
+    one_gpu = jax.default_backend() == "gpu" and jax.device_count() == 1
+    return "warp" if one_gpu and warp_installed() else "jax"
+
+
 def check_impl(impl: str) -> None:
     if impl not in IMPLS:
         raise MjxfootError(f"impl={impl!r}: choose one of {IMPLS}")

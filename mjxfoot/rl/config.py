@@ -47,8 +47,12 @@ class TrainConfig:
 
     @classmethod
     def paper(cls, **kw) -> TrainConfig:
-        """The GPU run (one H100): the paper's networks for SAC, thousands of worlds for PPO."""
-        return cls(**kw)
+        """The GPU run (one H100): the paper's networks for SAC, thousands of worlds for PPO,
+        MuJoCo Warp where it is installed and a GPU is there (`backend.gpu_impl`; saved in
+        config.json, so a resume keeps it)."""
+        from mjxfoot.model.backend import gpu_impl
+
+        return cls(**{"env": EnvConfig(impl=gpu_impl()), **kw})
 
     @property
     def learner_config(self):

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxfoot import config_io
+from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
@@ -104,6 +105,11 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
             model_dir=None) -> Run:
     """Build env and learner, then start fresh, warm-start from `init_from`, or resume."""
     run_dir = Path(run_dir)
+    mesh = sharding.world_mesh(cfg.devices)
+    if mesh.devices.size > 1 and cfg.env.impl != "jax":
+        raise ConfigError(f"devices={mesh.devices.size} with env.impl={cfg.env.impl}: MuJoCo "
+                          "Warp's contact buffer spans the whole batch and cannot be split by "
+                          "world; train on one device (devices=1) or with env.impl=jax")
     ckpt_dir = run_dir / "checkpoints"
     has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
     checkpointer = Checkpointer(ckpt_dir, cfg.keep_checkpoints)
@@ -135,7 +141,6 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         _restore(run, saved_meta)
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
-    mesh = sharding.world_mesh(cfg.devices)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
         run.ts, run.env_state = sharding.place(run.ts, run.env_state, mesh, worlds)
     config_io.save_json(config_io.to_dict(cfg), run_dir / "config.json")
