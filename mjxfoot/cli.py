@@ -146,13 +146,15 @@ def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
                 result["stages"].append(sp.stage_times(built, n))
                 save(result)
             if "env" in parts:
-                result["env"].append(sp.env_times(variant, n))
-                save(result)
+                for impl in args.impl.split(","):
+                    result["env"].append(sp.env_times(variant, n, impl=impl))
+                    save(result)
     for variant in args.variants.split(",") if "settings" in parts else ():
-        def keep(rows, variant=variant):
-            result["settings"][variant] = rows
-            save(result)
-        sp.settings_times(variant, worlds[0], args.steps, settings, save=keep)
+        for impl in args.impl.split(","):
+            def keep(rows, key=f"{variant}/{impl}"):
+                result["settings"][key] = rows
+                save(result)
+            sp.settings_times(variant, worlds[0], args.steps, settings, save=keep, impl=impl)
     return result
 
 

@@ -19,8 +19,9 @@ import jax
 import jax.numpy as jnp
 
 from mjxfoot.mjx_import import mjx
+from mjxfoot.model import backend
 from mjxfoot.model import musculoskeletal as ms
-from mjxfoot.model.build import BuiltModel, build, to_mjx
+from mjxfoot.model.build import BuiltModel, build, physics_model, to_mjx
 
 
 def _stages():
@@ -40,14 +41,16 @@ def _stages():
     ]
 
 
-def settled_batch(built: BuiltModel, mx, worlds: int, steps: int = 25, seed: int = 0):
+def settled_batch(built: BuiltModel, mx, worlds: int, steps: int = 25, seed: int = 0,
+                  impl: str = "jax"):
     """`worlds` states `steps` physics steps after `init` under random activations (so contacts
     and tendon paths are as in use, not as at the keyframe)."""
     q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
     keys = jax.random.split(jax.random.PRNGKey(seed), worlds)
+    template = backend.make_data(physics_model(built, impl), impl, worlds)
 
     def one(k):
-        d = mjx.make_data(mx).replace(qpos=q0, ctrl=jax.random.uniform(k, (built.model.nu,)))
+        d = template.replace(qpos=q0, ctrl=jax.random.uniform(k, (built.model.nu,)))
         return jax.lax.fori_loop(0, steps, lambda _, x: mjx.step(mx, x), d)
 
     return jax.jit(jax.vmap(one))(keys)
@@ -126,19 +129,23 @@ DEFAULT_SETTINGS = (
     StepSetting("Newton 4", ms.SolverOptions(iterations=4)),
     StepSetting("Newton 4, line search 4", ms.SolverOptions(iterations=4, ls_iterations=4)),
     StepSetting("tolerance 1e-5", ms.SolverOptions(tolerance=1e-5)),
+    StepSetting("CG 20, line search 8", ms.SolverOptions(solver="cg", iterations=20,
+                                                         ls_iterations=8)),
+    StepSetting("elliptic cone", ms.SolverOptions(cone="elliptic")),
 )
 
 
 def settings_times(variant: str, worlds: int, steps: int = 100,
-                   settings=DEFAULT_SETTINGS, save=lambda rows: None) -> list[dict]:
+                   settings=DEFAULT_SETTINGS, save=lambda rows: None,
+                   impl: str = "jax") -> list[dict]:
     """Physics steps/s of a jitted scan of `steps` steps under each setting (compile apart)."""
     rows = []
     for s in settings:
         built = build(variant, solver=s.solver)
         if not s.lean:
             built = dataclasses.replace(built, mjx_model=None)
-        mx = to_mjx(built)
-        d = settled_batch(built, mx, worlds, steps=1)
+        mx = to_mjx(built, impl)
+        d = settled_batch(built, mx, worlds, steps=1, impl=impl)
 
         def run(d, mx=mx):
             body = lambda x, _: (jax.vmap(lambda y: mjx.step(mx, y))(x), None)  # noqa: E731
@@ -146,7 +153,8 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
 
         with jax.default_matmul_precision(s.precision):
             first, run_s, final = _time(jax.jit(run), d, 1)
-        rows.append({"setting": s.name, "variant": variant, "worlds": worlds, "steps": steps,
+        rows.append({"setting": s.name, "impl": impl, "variant": variant, "worlds": worlds,
+                     "steps": steps,
                      "steps_per_s": worlds * steps / run_s, "compile_s": first - run_s,
                      "finite": bool(jnp.all(jnp.isfinite(final.qpos))),
                      "max_abs_qvel": float(jnp.max(jnp.abs(final.qvel)))})
@@ -154,7 +162,7 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
     return rows
 
 
-def env_times(variant: str, worlds: int, reps: int = 5) -> dict:
+def env_times(variant: str, worlds: int, reps: int = 5, impl: str = "jax") -> dict:
     """Milliseconds per batched call: the control step's physics alone (substeps x mjx.step),
     `env.step` (plus reward and observation), the auto-reset step (plus the reset), and the
     reset alone: where the env's time goes beyond the physics."""
@@ -162,7 +170,7 @@ def env_times(variant: str, worlds: int, reps: int = 5) -> dict:
     from mjxfoot.envs.config import EnvConfig
     from mjxfoot.envs.imitation import ImitationEnv
 
-    env = ImitationEnv(EnvConfig(variant=variant))
+    env = ImitationEnv(EnvConfig(variant=variant, impl=impl))
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(0))
     actions = jnp.zeros((worlds, env.action_size))
     n = env.config.substeps
@@ -181,5 +189,5 @@ def env_times(variant: str, worlds: int, reps: int = 5) -> dict:
     for name, (f, args) in calls.items():
         first, run_s, _ = _time(lambda a, f=f: f(*a), args, reps)
         rows[name] = {"ms": 1e3 * run_s, "compile_s": first - run_s}
-    return {"variant": variant, "worlds": worlds, "substeps": n, "calls": rows,
+    return {"variant": variant, "impl": impl, "worlds": worlds, "substeps": n, "calls": rows,
             "control_steps_per_s": worlds / (rows["auto_reset_step"]["ms"] / 1e3)}

@@ -87,6 +87,10 @@ class SolverOptions:
     tolerance: float = 1e-8
     """Newton stops early once the cost improves less than this (MuJoCo's default). Under vmap a
     batch runs until its slowest world stops."""
+    solver: str = "newton"
+    """'newton' or 'cg' (cheaper iterations, more of them: a candidate where nv is large, flex)."""
+    cone: str = "pyramidal"
+    """Friction cone: 'pyramidal' (4 rows per condim-3 contact) or 'elliptic' (3)."""
 
 
 def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions()) -> mujoco.MjSpec:
@@ -109,11 +113,13 @@ def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions())
         else:
             geom.contype, geom.conaffinity = 0, 0
     opt = spec.option
-    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.solver = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}[
+        solver.solver]
     opt.iterations = solver.iterations
     opt.ls_iterations = solver.ls_iterations
     opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
-    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.cone = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+                "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}[solver.cone]
     opt.timestep = solver.timestep
     opt.tolerance = solver.tolerance
     return spec
