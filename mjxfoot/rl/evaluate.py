@@ -87,10 +87,13 @@ def policy_env(env_cls, policy, variant: str | None, model_dir=None, **kw):
 
     from mjxfoot import config_io
     from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.model.backend import warp_installed
 
     env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
     if variant:
         env_cfg = dataclasses.replace(env_cfg, variant=variant)
+    if env_cfg.impl == "warp" and not warp_installed():  # the policy does not depend on the
+        env_cfg = dataclasses.replace(env_cfg, impl="jax")  # backend; both match MuJoCo C
     env = env_cls(env_cfg, model_dir, **kw)
     if env.obs_size != policy.obs_size:
         raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
