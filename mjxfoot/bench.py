@@ -30,10 +30,9 @@ def _timed_twice(run, *args):
 
 def constraint_sizes(built: BuiltModel) -> dict:
     """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows."""
-    mx = to_mjx(built)
-    d = jax.jit(mjx.forward)(mx, mjx.make_data(mx))
-    return {"nv": int(built.model.nv), "contacts": int(d._impl.contact.dist.shape[0]),
-            "constraint_rows": int(d._impl.efc_J.shape[0]), "equality_rows": int(built.model.neq)}
+    contacts, rows = backend.per_world_sizes(physics_model(built))
+    return {"nv": int(built.model.nv), "contacts": contacts, "constraint_rows": rows,
+            "equality_rows": int(built.model.neq)}
 
 
 def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed: int = 0,

@@ -61,8 +61,7 @@ class ImitationEnv:
         self.built = build(config.variant, model_dir=model_dir)
         self.mx = to_mjx(self.built, config.impl) if mjx_model else None
         m = self.built.model
-        self._initial = backend.make_data(physics_model(self.built, config.impl),
-                                          config.impl) if mjx_model else None
+        self._initial = self.initial_data() if mjx_model else None
         self.skeletal_names = self.built.skeletal_joint_names
         self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)
         self.skel_q = jnp.asarray(self.built.skeletal_qpos)

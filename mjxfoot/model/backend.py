@@ -57,6 +57,7 @@ def warp_installed() -> bool:
     return bool(mjx_warp.WARP_INSTALLED)
 
 
+@functools.lru_cache(maxsize=8)  # one copy per model (MjModel hashes by identity), bounded
 def physics_model(mjx_model: mujoco.MjModel, impl: str) -> mujoco.MjModel:
     """The MjModel the backend is given (for warp, a copy with the sparse Jacobian if needed)."""
     if impl != "warp" or mjx_model.nv <= 60:
@@ -121,7 +122,3 @@ def make_data(model: mujoco.MjModel, impl: str, worlds: int = 1, like=None):
         njmax = max(ROW_MARGIN * rows, 8)
     return mjx.make_data(model, impl="warp", naconmax=naconmax, njmax=njmax)
 
-
-def where(done: jax.Array, fresh, current):
-    """`fresh` where `done`, else `current`, for either backend's Data."""
-    return current.where(done, fresh)

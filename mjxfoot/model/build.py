@@ -211,11 +211,5 @@ def to_mjx(built: BuiltModel, impl: str = "jax"):
 
 def physics_model(built: BuiltModel, impl: str = "jax") -> mujoco.MjModel:
     """The MjModel `to_mjx(built, impl)` simulates (warp's `make_data` needs it too)."""
-    key = (id(built), impl)
-    if key not in _PHYSICS:
-        lean = built.mjx_model if built.mjx_model is not None else built.model
-        _PHYSICS[key] = (built, backend.physics_model(lean, impl))
-    return _PHYSICS[key][1]
-
-
-_PHYSICS: dict = {}  # (built, impl) -> the backend's MjModel; holds `built` so ids stay unique
+    return backend.physics_model(built.mjx_model if built.mjx_model is not None else built.model,
+                                 impl)
