@@ -351,8 +351,7 @@ def _fill_replay(run: Run, iteration) -> None:
     learner = run.learner
     if learner.name != "sac":
         return
-    need = learner.prefill_iterations - int(run.ts.replay.size) // learner.steps_per_iteration
-    for _ in range(max(0, need)):
+    while int(run.ts.replay.size) < learner.fill_target:  # the program's own learn condition
         run.ts, run.env_state, _ = iteration(run.ts, run.env_state)
 
 
