@@ -20,9 +20,32 @@ elif [ -n "${INIT:-}" ]; then
   tar xzf ".devruns/$INIT.tar.gz" -C /tmp/runs && args+=(--init-from "/tmp/runs/$INIT")
 fi
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
-python3 -m mjxfoot.cli train "${args[@]}" ${EXTRA:-} > "$OUT/train_$NAME.log" 2>&1
-echo "train rc=$?"; tail -c 2000 "$OUT/train_$NAME.log"
-tar czf "$OUT/$NAME.tar.gz" -C /tmp/runs "$NAME" --exclude tensorboard
+# Watchdog: a new process on a warm persistent cache once hung before its first iteration on
+# an H100 (2026-12-15, cause unknown). If no metrics line comes within FIRST_S seconds, dump every
+# thread's stack (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache.
+lines() { cat "/tmp/runs/$NAME/metrics.jsonl" 2>/dev/null | wc -l; }
+train() {
+  local n0; n0=$(lines)
+  python3 -m mjxfoot.cli train "${args[@]}" ${EXTRA:-} >> "$OUT/train_$NAME.log" 2>&1 &
+  local pid=$! t=0
+  while kill -0 $pid 2>/dev/null; do
+    sleep 5; t=$((t + 5))
+    if [ "$(lines)" -gt "$n0" ] || ! kill -0 $pid 2>/dev/null; then wait $pid; return $?; fi
+    if [ $t -ge "${FIRST_S:-240}" ]; then
+      echo "watchdog: no iteration after ${t}s, stacks in the log"; kill -ABRT $pid; wait $pid
+      return 124
+    fi
+  done
+  wait $pid
+}
+train; rc=$?
+if [ $rc -eq 124 ] && [ -d "/tmp/runs/$NAME" ]; then
+  export MJXFOOT_JAX_CACHE=/tmp/jaxcache-fresh-$$; echo "retry on a fresh cache"
+  left=$(python3 -c "print(max(1.0, ${MINUTES:-8} - $SECONDS / 60))")
+  args+=(--max-minutes "$left"); train; rc=$?
+fi
+echo "train rc=$rc"; tail -c 2000 "$OUT/train_$NAME.log"
+tar czf "$OUT/$NAME.tar.gz" --exclude tensorboard -C /tmp/runs "$NAME"
 cp "/tmp/runs/$NAME/metrics.jsonl" "$OUT/metrics_$NAME.jsonl"
 cp "/tmp/runs/$NAME/policy.npz" "$OUT/policy_$NAME.npz" 2>/dev/null
 ls -la "$OUT"

@@ -40,7 +40,8 @@ def _coerce(tp, value, where: str):
     if origin is tuple:
         (item, *_rest) = typing.get_args(tp)
         if isinstance(value, str):
-            value = [v for v in value.split(",") if v.strip()]
+            # "512,256", "[512, 256]" and "(512,)" all mean the same tuple.
+            value = [v for v in value.strip().strip("[]()").split(",") if v.strip()]
         return tuple(_coerce(item, v, where) for v in value)
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
         args = [a for a in typing.get_args(tp) if a is not type(None)]

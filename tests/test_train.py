@@ -136,6 +136,9 @@ def test_config_overrides_and_errors():
                                           "dynsyn.enabled=false"))
     assert cfg.env.variant == "flex" and cfg.learner == "sac" and cfg.sac.batch_size == 32
     assert cfg.ppo.actor_hidden == (8, 8) and cfg.dynsyn.enabled is False
+    for spelled in ("[16, 4]", "(16,4)", "16,4,"):
+        assert resolve("tiny", overrides=(f"sac.actor_hidden={spelled}",)).sac.actor_hidden \
+            == (16, 4)
     with pytest.raises(config_io.ConfigError, match="no field 'bogus'"):
         resolve("tiny", overrides=("ppo.bogus=1",))
     with pytest.raises(config_io.ConfigError, match="not a valid int"):
