@@ -19,7 +19,10 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
     its first fall or non-finite state; `steps` defaults to the env's episode length. Speeds and
     joint errors are averaged over the steps before the fall."""
     steps = steps or env.config.episode_steps
-    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
+    # The batch's buffers (warp: one contact buffer for all worlds), as in wrappers.batch_reset:
+    # vmapping a one-world reset would give 8 worlds the contact room of one.
+    base = env.initial_data(worlds)
+    reset, step = jax.vmap(lambda k: env.reset(k, base)), jax.vmap(env.step)
 
     tracking_error = jax.vmap(env.tracking_error)
 
