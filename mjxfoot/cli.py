@@ -229,6 +229,21 @@ def cmd_eval(args) -> dict:
                                                           args.steps, args.seed, args.model_dir)}
 
 
+def cmd_policy_clip(args) -> dict:
+    from mjxfoot.jax_setup import setup_jax
+    from mjxfoot.policy import NumpyPolicy
+    from mjxfoot.retarget.clip import save_clip
+    from mjxfoot.retarget.policy_clip import record_policy_clip
+
+    setup_jax()
+    policy = NumpyPolicy.load(args.policy)
+    source = (f"phase-averaged MJX rollout of {args.policy} ({args.episodes} episodes, seed "
+              f"{args.seed}, settle {args.settle_s} s)")
+    clip, stats = record_policy_clip(policy, args.variant, args.episodes, args.steps, args.seed,
+                                     args.settle_s, args.model_dir, source)
+    return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
+
+
 def cmd_doctor(args) -> dict:
     from mjxfoot.doctor import run
 
@@ -399,6 +414,19 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
+    s = sub.add_parser("policy-clip", help="a reference clip from a policy's own rollout "
+                       "(phase-averaged; stage 2's 'mimic the rigid model' reference)")
+    s.add_argument("--policy", required=True, help="policy.npz or a run folder")
+    s.add_argument("--clip", required=True, help="the clip to write (.npz)")
+    s.add_argument("--variant", choices=("rigid", "flex"), default=None,
+                   help="default: the variant the policy was trained on")
+    s.add_argument("--episodes", type=int, default=64)
+    s.add_argument("--steps", type=int, default=None, help="default: the episode length")
+    s.add_argument("--settle-s", type=float, default=1.0,
+                   help="seconds of each episode left out (the start from the reference pose)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_policy_clip)
     s = sub.add_parser("play", help="a policy export in plain MuJoCo C (sim-to-sim check)")
     s.add_argument("--policy", required=True, help="policy.npz or a run folder")
     s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default="flex-native")
