@@ -244,6 +244,17 @@ def cmd_policy_clip(args) -> dict:
     return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
 
 
+def cmd_curves(args) -> dict:
+    from mjxfoot.rl.curves import last_eval, load_run, plot_curves
+
+    labels = args.labels.split(",") if args.labels else [Path(r).name for r in args.runs]
+    if len(labels) != len(args.runs):
+        raise ValueError(f"--labels: {len(labels)} labels for {len(args.runs)} runs")
+    runs = {label: load_run(r) for label, r in zip(labels, args.runs, strict=True)}
+    path = plot_curves(runs, args.png)
+    return {"png": str(path), **{label: last_eval(rows) for label, rows in runs.items()}}
+
+
 def cmd_doctor(args) -> dict:
     from mjxfoot.doctor import run
 
@@ -427,6 +438,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_policy_clip)
+    s = sub.add_parser("curves", help="learning curves of runs (PNG) and their last evaluation")
+    s.add_argument("runs", nargs="+", help="run folders (or their metrics.jsonl)")
+    s.add_argument("--png", default="curves.png")
+    s.add_argument("--labels", default=None, help="comma-separated, one per run (default: "
+                   "the folder names)")
+    s.set_defaults(fn=cmd_curves)
     s = sub.add_parser("play", help="a policy export in plain MuJoCo C (sim-to-sim check)")
     s.add_argument("--policy", required=True, help="policy.npz or a run folder")
     s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default="flex-native")

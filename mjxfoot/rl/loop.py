@@ -293,7 +293,8 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
           logger: MetricsLogger | None = None, max_seconds: float | None = None) -> dict:
     """Iterate until the budget (or `max_iterations` more, or `max_seconds` of wall clock from
     this call, compile included) is spent; checkpoints at the end; returns the last metrics."""
-    deadline = None if max_seconds is None else time.perf_counter() + max_seconds
+    started = time.perf_counter()
+    deadline = None if max_seconds is None else started + max_seconds
     cfg, learner = run.cfg, run.learner
     logger = logger or MetricsLogger(run.run_dir)
     env_step = wrappers.batch_step(run.env)
@@ -321,7 +322,10 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
         run.env_steps += learner.steps_per_iteration
         metrics = {**{k: float(v) for k, v in m.items()},
                    **_reward_terms(run.env_state), "perf/steps_per_s":
-                   learner.steps_per_iteration / dt}
+                   learner.steps_per_iteration / dt,
+                   # training time of the whole run (iterations only, summed over resumes) and
+                   # this process's elapsed time (compile, evaluation, checkpoints included)
+                   "perf/train_s": run.wall_s, "perf/elapsed_s": time.perf_counter() - started}
         last = it + 1 == end_it or (deadline is not None and time.perf_counter() >= deadline)
         if evaluator is not None and (last or (cfg.eval_every and (it + 1) % cfg.eval_every == 0)):
             ev, _ = evaluator(run.ts, jax.random.PRNGKey(cfg.seed + it))

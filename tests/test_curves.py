@@ -1,0 +1,51 @@
+"""Learning curves from metrics.jsonl (`mjxfoot curves`)."""
+
+import json
+
+import pytest
+
+from mjxfoot.cli import main
+from mjxfoot.errors import MjxfootError
+from mjxfoot.rl.curves import last_eval, load_run, series
+
+
+def _run(tmp_path, name, evals):
+    run = tmp_path / name
+    run.mkdir()
+    rows = [{"env_steps": 0, "perf/compile_s": 9.0}]
+    for i in range(1, 41):
+        row = {"env_steps": i * 1000, "train/reward_per_step": float(i), "perf/train_s": i * 2.0}
+        if i % 10 == 0:
+            row |= {"eval/fall_rate": 1.0 - i / 40, "eval/episode_length": 10.0 * i,
+                    "eval/joint_rmse_deg": 40.0 / i, "eval/forward_speed": i / 32,
+                    "eval/episode_return": 100.0 * i}
+        rows.append(row)
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:evals]))
+    return run
+
+
+def test_series_and_last_evaluation(tmp_path):
+    rows = load_run(_run(tmp_path, "a", 41))
+    x, y = series(rows, "eval/fall_rate")
+    assert list(x) == [10_000, 20_000, 30_000, 40_000] and y[-1] == 0.0
+    last = last_eval(rows)
+    assert last["env_steps"] == 40_000 and last["eval/forward_speed"] == 1.25
+    assert last["perf/train_s"] == 80.0
+    assert last_eval(rows[:5]) == {}  # no evaluation logged yet
+
+
+def test_cli_draws_runs_side_by_side(tmp_path, capsys):
+    a, b = _run(tmp_path, "rigid", 41), _run(tmp_path, "flex", 25)
+    png = tmp_path / "curves.png"
+    assert main(["curves", str(a), str(b), "--png", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert png.stat().st_size > 20_000
+    assert out["rigid"]["env_steps"] == 40_000 and out["flex"]["env_steps"] == 20_000
+
+
+def test_missing_or_broken_metrics_are_named(tmp_path):
+    with pytest.raises(MjxfootError, match="no metrics.jsonl"):
+        load_run(tmp_path)
+    (tmp_path / "metrics.jsonl").write_text("{not json\n")
+    with pytest.raises(MjxfootError, match="not JSON"):
+        load_run(tmp_path)
