@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from mjxfoot import cli, config_io
+from mjxfoot.envs.config import EnvConfig
 from mjxfoot.errors import MjxfootError
+from mjxfoot.model.backend import warp_installed
 from mjxfoot.policy import NumpyPolicy, PolicyFormatError
 from mjxfoot.rl import loop
 from mjxfoot.rl.checkpoint import CheckpointError
@@ -18,14 +20,18 @@ from mjxfoot.rl.config import TrainConfig, resolve
 from mjxfoot.rl.ppo import PPOConfig
 from mjxfoot.rl.sac import SACConfig
 
+# MuJoCo Warp where installed (the dev extra): its CPU kernels compile in seconds where the JAX
+# backend's step takes minutes, and it is what the paper preset trains with on a GPU. The JAX
+# backend's training is tested in test_sweep.py and test_sharding.py.
+IMPL = "warp" if warp_installed() else "jax"
 PPO_TINY = PPOConfig.tiny(worlds=4, unroll=4, epochs=1, minibatches=2)
 SAC_TINY = SACConfig.tiny(worlds=4, unroll=2, batch_size=16, learning_starts=16,
                           buffer_size=256)
 
 
 def _cfg(learner: str) -> TrainConfig:
-    return TrainConfig.tiny(learner=learner, ppo=PPO_TINY, sac=SAC_TINY, eval_worlds=0,
-                            total_steps=10_000)
+    return TrainConfig.tiny(env=EnvConfig.tiny(impl=IMPL), learner=learner, ppo=PPO_TINY,
+                            sac=SAC_TINY, eval_worlds=0, total_steps=10_000)
 
 
 def _same(a, b) -> bool:
