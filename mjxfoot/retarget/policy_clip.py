@@ -48,8 +48,8 @@ def detrend(times, values, episode, weight) -> tuple[np.ndarray, float]:
     return dq - speed * dt, speed
 
 
-def clip_from_rollout(traj: dict, env, settle_s: float = 1.0, source: str = "") -> tuple[Clip,
-                                                                                        dict]:
+def clip_from_rollout(traj: dict, env, settle_s: float = 1.0,
+                      source: str = "") -> tuple[Clip, dict]:
     """(clip, stats) from an evaluator trajectory ([steps, worlds] qpos, qvel, alive, t0)."""
     steps, worlds = np.asarray(traj["alive"]).shape
     ctrl_dt, ref = env.config.ctrl_dt, env.ref
@@ -61,7 +61,6 @@ def clip_from_rollout(traj: dict, env, settle_s: float = 1.0, source: str = "") 
     q = np.asarray(traj["qpos"])[..., np.asarray(env.skel_q)].reshape(steps * worlds, -1)
     v = np.asarray(traj["qvel"])[..., np.asarray(env.skel_v)].reshape(steps * worlds, -1)
     f = env.forward
-    q = q.copy()
     q[:, f], speed = detrend(times, q[:, f], episode, weight)
     qc, coverage = fold_cycle(times, q, weight, period, frames)
     vc, _ = fold_cycle(times, v, weight, period, frames)
