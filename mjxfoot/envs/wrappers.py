@@ -42,10 +42,16 @@ def auto_reset_step(env: ImitationEnv, state: State, action: jnp.ndarray) -> Sta
                  nxt.terminated | nonfinite, nxt.truncated & ~nonfinite, metrics, info)
 
 
+def reset_worlds(env: ImitationEnv, key: jax.Array, worlds: int) -> State:
+    """[worlds] fresh env states in the batch's buffers (warp: one contact buffer for all worlds;
+    a vmapped one-world reset would give them the room of one)."""
+    base = env.initial_data(worlds)
+    return jax.vmap(lambda k: env.reset(k, base))(jax.random.split(key, worlds))
+
+
 def batch_reset(env: ImitationEnv, key: jax.Array, worlds: int) -> State:
     """[worlds] states; info carries `final_obs` so reset and step states share one structure."""
-    base = env.initial_data(worlds)
-    states = jax.vmap(lambda k: env.reset(k, base))(jax.random.split(key, worlds))
+    states = reset_worlds(env, key, worlds)
     info = {**states.info, "final_obs": states.obs}
     metrics = {**states.metrics, "perf/nonfinite_resets": jnp.zeros(worlds)}
     return states.replace(info=info, metrics=metrics)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import excitation
 from mjxfoot.envs.wrappers import _finite
 
@@ -19,10 +20,7 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
     its first fall or non-finite state; `steps` defaults to the env's episode length. Speeds and
     joint errors are averaged over the steps before the fall."""
     steps = steps or env.config.episode_steps
-    # The batch's buffers (warp: one contact buffer for all worlds), as in wrappers.batch_reset:
-    # vmapping a one-world reset would give 8 worlds the contact room of one.
-    base = env.initial_data(worlds)
-    reset, step = jax.vmap(lambda k: env.reset(k, base)), jax.vmap(env.step)
+    step = jax.vmap(env.step)
 
     tracking_error = jax.vmap(env.tracking_error)
 
@@ -42,7 +40,7 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
                     speed + w * vel), frame
 
         z = jnp.zeros(worlds)
-        carry = (reset(jax.random.split(key, worlds)), jnp.ones(worlds, bool), z, z,
+        carry = (wrappers.reset_worlds(env, key, worlds), jnp.ones(worlds, bool), z, z,
                  jnp.zeros((worlds, len(env.tracked))), z)
         (_, alive, ret, length, sq, speed), traj = jax.lax.scan(one, carry, None, length=steps)
         n = jnp.maximum(jnp.sum(length), 1.0)
