@@ -27,8 +27,9 @@ else
 fi
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
 # Watchdog: a new process on a warm persistent cache once hung before its first iteration on
-# an H100 (2026-12-15, cause unknown). If no metrics line comes within FIRST_S seconds, dump every
-# thread's stack (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache.
+# an H100 (2026-12-15, no output, cause unknown). If the run logs no metrics line within FIRST_S
+# seconds (its first comes once the programs are compiled), dump every thread's stack
+# (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache.
 lines() { cat "/tmp/runs/$NAME/metrics.jsonl" 2>/dev/null | wc -l; }
 train() {
   local n0; n0=$(lines)
