@@ -109,7 +109,9 @@ class ImitationEnv:
     def reset(self, key: jax.Array, base: mjx.Data | None = None) -> State:
         """A fresh world at a random reference phase. `base`: a Data whose backend buffers the
         new world uses (a batch's, from `initial_data(worlds)` or the running state); its
-        per-world fields are all replaced."""
+        per-world fields are all replaced. Without it, one world's buffers: for a batch call
+        `wrappers.reset_worlds`, not a vmap of this (warp would give all worlds one world's
+        contact room)."""
         key, k_phase = jax.random.split(key)
         t0 = jax.random.uniform(k_phase, (), minval=0.0, maxval=self.ref.period)
         q_ref, v_ref = lookup(self.ref, t0)
