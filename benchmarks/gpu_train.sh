@@ -7,7 +7,8 @@
 #   NAME=flex-ppo STAGE=flex LEARNER=ppo INIT=rigid-ppo MINUTES=8 bash benchmarks/gpu_train.sh
 # It unpacks .devruns/NAME.tar.gz if there (then --resume), trains at most MINUTES (compile
 # included), and packs the run back into $OUT/NAME.tar.gz (copy it to .devruns/ for the next
-# chunk) beside metrics.jsonl, policy.npz and the log. NEW passes flags to a new run only (e.g.
+# chunk; a warm machine resumes from its own /tmp/runs/NAME, so its next call needs no carry) beside
+# metrics.jsonl, policy.npz and the log. NEW passes flags to a new run only (e.g.
 # "--set env.clip=models/clips/rigid_policy.npz"), EXTRA to every chunk (resumable overrides:
 # eval_every, total_steps, ...).
 set -uo pipefail
@@ -16,13 +17,18 @@ OUT=${OUT:-/tmp/out}; NAME=${NAME:?}; STAGE=${STAGE:-rigid}; LEARNER=${LEARNER:-
 mkdir -p /tmp/runs
 args=(--stage "$STAGE" --learner "$LEARNER" --preset paper --run-dir "/tmp/runs/$NAME"
       --max-minutes "${MINUTES:-8}" --no-progress --set keep_checkpoints=1)
-if [ -f ".devruns/$NAME.tar.gz" ]; then
+# a warm machine still holds a run's last chunk (at least as new as any carried copy)
+held() { ls "/tmp/runs/$1/checkpoints" 2>/dev/null | grep -qx "[0-9]*"; }
+if held "$NAME"; then
+  args+=(--resume)
+elif [ -f ".devruns/$NAME.tar.gz" ]; then
   tar xzf ".devruns/$NAME.tar.gz" -C /tmp/runs && args+=(--resume)
 else
   # NEW: config overrides of a new run (a resumed run keeps its config.json)
   read -ra new <<< "${NEW:-}"; args+=("${new[@]}")
   if [ -n "${INIT:-}" ]; then
-    tar xzf ".devruns/$INIT.tar.gz" -C /tmp/runs && args+=(--init-from "/tmp/runs/$INIT")
+    held "$INIT" || tar xzf ".devruns/$INIT.tar.gz" -C /tmp/runs
+    args+=(--init-from "/tmp/runs/$INIT")
   fi
 fi
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"

@@ -301,7 +301,7 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
     iteration, compile_s = compile_fn(learner.make_iteration(env_step), run.ts, run.env_state,
                                       key=_compile_key(run, "iteration"))
     perf = {"perf/compile_s": compile_s}
-    _fill_replay(run, iteration)
+    run.ts, run.env_state = fill_replay(learner, iteration, run.ts, run.env_state)
     evaluator = None
     if cfg.eval_worlds > 0:
         evaluator, perf["perf/eval_compile_s"] = compile_fn(
@@ -348,15 +348,16 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
     return metrics
 
 
-def _fill_replay(run: Run, iteration) -> None:
+def fill_replay(learner, iteration, ts, env_state):
     """SAC: collect-only iterations of the same compiled program until the buffer holds
     `learning_starts` transitions (random actions in a fresh run, the policy after a resume that
-    did not keep the buffer). PPO has nothing to fill."""
-    learner = run.learner
+    did not keep the buffer); every member of a sweep's vmapped batch alike. PPO has nothing to
+    fill. Returns (ts, env_state)."""
     if learner.name != "sac":
-        return
-    while int(run.ts.replay.size) < learner.fill_target:  # the program's own learn condition
-        run.ts, run.env_state, _ = iteration(run.ts, run.env_state)
+        return ts, env_state
+    while int(np.min(ts.replay.size)) < learner.fill_target:  # the program's own learn condition
+        ts, env_state, _ = iteration(ts, env_state)
+    return ts, env_state
 
 
 def _reward_terms(env_state) -> dict:

@@ -210,9 +210,7 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
         ts, env_state, counters, _ = ckpt.restore(ts, env_state, counters)
     step = wrappers.batch_step(env)
     iteration, compile_s = loop.compile_fn(batched_iteration(learner, step), ts, env_state)
-    if learner.name == "sac" and int(ts.iteration[0]) == 0 and int(ts.replay.size[0]) == 0:
-        for _ in range(learner.prefill_iterations):  # collect-only: the same program
-            ts, env_state, _ = iteration(ts, env_state)
+    ts, env_state = loop.fill_replay(learner, iteration, ts, env_state)
     log = gdir / "sweep_metrics.jsonl"
     start, wall = int(ts.iteration[0]), float(counters["wall_s"])
     _truncate_log(log, start)
