@@ -8,7 +8,7 @@ import pytest
 from test_ppo import _point_env
 
 from mjxfoot.config_io import ConfigError
-from mjxfoot.rl import sweep
+from mjxfoot.rl import loop, sweep
 from mjxfoot.rl.ppo import PPO, PPOConfig
 from mjxfoot.rl.sac import SAC, SACConfig
 
@@ -29,8 +29,7 @@ def _single(learner_cls, cfg, member, reset, step, iterations):
 def _batched(learner, member_list, reset, step, iterations):
     ts, env_state = sweep.init_members(learner, reset, member_list)
     iteration = sweep.batched_iteration(learner, step)
-    for _ in range(learner.prefill_iterations):
-        ts, env_state, _ = iteration(ts, env_state)
+    ts, env_state = loop.fill_replay(learner, iteration, ts, env_state)  # what run_group calls
     for _ in range(iterations):
         ts, env_state, metrics = iteration(ts, env_state)
     return ts, metrics
