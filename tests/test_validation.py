@@ -57,3 +57,23 @@ def test_spring_edges_run_implicit_without_edge_rows(right_foot):
     assert model.neq < 5 < equality.neq  # only the tied vertices keep an equality
     series = ff.simulate("flex", right_foot, ff.SCENARIOS[0], ff.FootParams(), flex)
     assert abs(series[-1]["force"] - 60.0 * 9.81) < 0.05 * 60.0 * 9.81
+
+
+def test_foundation_holds_each_vertex_without_edges(right_foot):
+    """`edges=foundation`: no edge tendons or rows; each vertex DoF gets the set stiffness and
+    its damping ratio; a heel stance under body weight stays finite and carries the load."""
+    import numpy as np
+
+    from mjxfoot.model.foot_params import FlexMjxParams
+    from mjxfoot.validate.foot_rig import build_rig
+
+    flex = FlexMjxParams(edges="foundation", foundation_stiffness=3.0e4)
+    model = build_rig("flex", right_foot, 60.0, flex=flex)
+    assert model.ntendon == 0 and model.neq < 5  # only the tied vertices keep an equality
+    vertex_dofs = np.arange(2, model.nv)  # after the rig's slide and pitch
+    np.testing.assert_allclose(model.jnt_stiffness[vertex_dofs], 3.0e4)
+    m = model.dof_armature[vertex_dofs] + model.body_mass[model.dof_bodyid[vertex_dofs]]
+    np.testing.assert_allclose(model.dof_damping[vertex_dofs], 2 * np.sqrt(3.0e4 * m), rtol=1e-6)
+    series = ff.simulate("flex", right_foot, ff.SCENARIOS[0], ff.FootParams(), flex)
+    assert abs(series[-1]["force"] - 60.0 * 9.81) < 0.05 * 60.0 * 9.81
+    assert 1e-3 < series[-1]["peak_displacement"] < 2e-2

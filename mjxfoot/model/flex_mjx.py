@@ -33,12 +33,20 @@ def _vertex_inertia(params: FootParams, n_vertices: int) -> tuple[float, np.ndar
     return mass, np.full(3, 0.4 * mass * params.vertex_radius**2)
 
 
-def _add_vertex(root, side, i, pos, params, mass, inertia, collide):
+def _foundation(params: FootParams, flex: FlexMjxParams, mass: float) -> tuple[float, float]:
+    """(stiffness, damping) of each vertex DoF: zero unless `flex.edges == 'foundation'`."""
+    if flex.edges != "foundation":
+        return 0.0, 0.0
+    k, m = flex.foundation_stiffness, params.radial_armature + mass
+    return k, 2.0 * flex.foundation_damping_ratio * float(np.sqrt(k * m))
+
+
+def _add_vertex(root, side, i, pos, params, mass, inertia, collide, spring=(0.0, 0.0)):
     body = root.add_body(name=c.side_name(c.VERTEX_BODY, side, i), pos=pos, mass=mass,
                          inertia=inertia, explicitinertial=True)
     body.add_joint(name=c.side_name(c.VERTEX_JOINT, side, i), type=mujoco.mjtJoint.mjJNT_SLIDE,
                    axis=pos / np.linalg.norm(pos), limited=mujoco.mjtLimited.mjLIMITED_FALSE,
-                   damping=0.0, armature=params.radial_armature, stiffness=0.0)
+                   damping=spring[1], armature=params.radial_armature, stiffness=spring[0])
     body.add_site(name=c.side_name(c.VERTEX_BODY, side, i), pos=[0, 0, 0], group=4)
     if collide:
         body.add_geom(name=c.side_name(c.VERTEX_GEOM, side, i), type=mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -76,7 +84,8 @@ def add_mjx_foot(spec, side, mesh, pos, quat, params: FootParams, flex: FlexMjxP
     for i, p in enumerate(mesh.vertices):
         if free[i]:
             _add_vertex(root, side, i, p, params, mass, inertia,
-                        collide=p[2] - sole <= flex.contact_height)
+                        collide=p[2] - sole <= flex.contact_height,
+                        spring=_foundation(params, flex, mass))
         else:
             root.add_site(name=c.side_name(c.PIN_SITE, side, i), pos=p, group=4)
     _add_edges(spec, side, mesh, free, params, flex, mass)
@@ -97,8 +106,11 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
         # Explicit tendon damping summed over a vertex's edges breaks the 2 ms step (measured);
         # implicitfast integrates it implicitly (MJX too: derivative.deriv_smooth_vel).
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    elif flex.edges == "foundation":
+        return  # each vertex DoF holds itself (`_foundation`)
     elif flex.edges != "equality":
-        raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality' or 'spring'")
+        raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality', 'spring' or "
+                         "'foundation'")
     for k, (a, b) in enumerate(edges):
         if not (free[a] or free[b]):
             continue  # both ends on the bone: the edge cannot change length

@@ -46,10 +46,17 @@ class FlexMjxParams:
     edges: str = "equality"
     """'equality': one tendon equality per mesh edge (as the native flex); 'spring': a
     spring-damper tendon per edge (no constraint rows), stiffness matched to the equality and
-    the model integrated implicitfast (tendon damping implicit; explicit, it diverges)."""
+    the model integrated implicitfast (tendon damping implicit; explicit, it diverges);
+    'foundation': no edges, a spring-damper per vertex DoF (no constraint rows either)."""
     spring_scale: float = 1.0
     """'spring' edges: stiffness and damping times this (a spring network is softer than the
     jointly solved equality rows it replaces; docs/flex_approximation.md)."""
+    foundation_stiffness: float = 2.0e4
+    """'foundation' (an elastic foundation, Winkler's model of plantar soft tissue: no edges, each
+    free vertex held at rest by a spring-damper on its own radial DoF): stiffness, N/m. MuJoCo
+    integrates joint stiffness explicitly: stable while h^2 k / m < 4, m the DoF's armature."""
+    foundation_damping_ratio: float = 1.0
+    """'foundation': each vertex's damping as a fraction of critical, 2 sqrt(k m)."""
     contact_height: float = 0.02
     """Only vertices at most this high above the sole (at rest) get a contact sphere, m."""
     dof_height: float | None = 0.03
