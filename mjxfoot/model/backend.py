@@ -7,7 +7,7 @@ and the learners do not change. What differs, and is handled here:
 - Warp allocates contacts for all worlds at once (`naconmax` across the batch) and constraint
   rows per world (`njmax`); both are sized from the JAX backend's per-world sizes for this model,
   with a margin, so nothing is dropped. MuJoCo Warp warns when a buffer overflows.
-- Warp needs the sparse Jacobian above 60 DoFs (`flex` has 214); MuJoCo C gives the same
+- Warp needs the sparse Jacobian above 60 DoFs (`flex` has 170); MuJoCo C gives the same
   dynamics with either setting.
 - Data from warp must be merged with `Data.where` (its contact buffer has no world axis).
 - Warp is float32 only.

@@ -59,6 +59,8 @@ class FlexMjxParams:
     """'foundation': each vertex's damping as a fraction of critical, 2 sqrt(k m)."""
     contact_height: float = 0.02
     """Only vertices at most this high above the sole (at rest) get a contact sphere, m."""
-    dof_height: float | None = 0.03
-    """Vertices higher than this above the sole are pinned (no DoF); None keeps all free. The
-    dorsum barely moves under ground loads: pinning it halves the DoFs and edge rows."""
+    dof_height: float | None = 0.02
+    """Vertices higher than this above the sole are pinned (no DoF); None keeps all free. Above
+    the sole's contact band the foot barely moves under ground loads: pinning it keeps 67 of 205
+    DoFs and 232 of 630 edge rows per foot, within every fidelity target
+    (docs/flex_approximation.md); 0.03 (89 DoFs) was the default before 2026-12-15."""
