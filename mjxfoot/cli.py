@@ -78,11 +78,24 @@ def cmd_validate_mjx(args) -> dict:
     return out
 
 
+def _check_mjx_variants(variants: str) -> None:
+    """Up front, before minutes of MuJoCo C timing: every --variants entry must run in MJX."""
+    from mjxfoot.model.build import MJX_VARIANTS
+
+    bad = [v for v in variants.split(",") if v not in MJX_VARIANTS]
+    if bad:
+        raise MjxfootError(
+            f"bench --variants {variants}: {', '.join(bad)} cannot run in MJX (choose from "
+            f"{', '.join(MJX_VARIANTS)}); flex-native is MuJoCo C only, and every plain `bench` "
+            "run already times it in MuJoCo C beside rigid and flex")
+
+
 def cmd_bench(args) -> dict:
     from mjxfoot.bench import run_bench
     from mjxfoot.jax_setup import setup_jax
 
     setup_jax()
+    _check_mjx_variants(args.variants)
     worlds = tuple(int(w) for w in args.worlds.split(","))
     save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
     if args.sweep:

@@ -90,6 +90,15 @@ def test_cli_build_and_bad_model_dir(model_dir, tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+def test_cli_bench_refuses_a_variant_mjx_cannot_run(capsys):
+    """flex-native is MuJoCo C only: named for MJX, bench says so before timing anything."""
+    from mjxfoot.cli import main
+
+    assert main(["bench", "--variants", "rigid,flex-native", "--worlds", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "flex-native cannot run in MJX" in err and "rigid, flex" in err
+
+
 def _c_rollout(model, steps=200, seed=0):
     import mujoco
 

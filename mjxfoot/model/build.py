@@ -27,6 +27,8 @@ from mjxfoot.model.flex_native import add_native_foot
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
 
 VARIANTS = ("rigid", "flex", "flex-native")
+MJX_VARIANTS = ("rigid", "flex")
+"""What MJX simulates: `flex-native` is MuJoCo C only (MJX has no flex)."""
 MESH_DIR = ms.REPO_ROOT / "models"
 FOOT_MESH_FILE = "foot_{side}.obj"
 
