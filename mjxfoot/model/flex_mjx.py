@@ -4,8 +4,9 @@ The same vertices, masses and radial axes as `flexcomp dof="radial"` makes (one 
 vertex with a slide joint along its radial direction), pinned vertices as sites on the foot's root
 body, and each mesh edge as a spatial tendon between two vertex sites whose length is held either
 by a tendon equality (the same constraint, row for row, as the native flex edge equality) or by a
-spring-damper. Only vertices near the sole carry a contact sphere. docs/flex_approximation.md
-compares the choices against `flex-native`.
+spring-damper (or, `edges="foundation"`, by no edges at all: a spring-damper on each vertex's
+own DoF). Only vertices near the sole carry a contact sphere. docs/flex_approximation.md compares
+the choices against `flex-native`.
 """
 
 from __future__ import annotations
