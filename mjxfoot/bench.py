@@ -15,7 +15,7 @@ import numpy as np
 
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
-from mjxfoot.model.build import BuiltModel, build, physics_model, to_mjx
+from mjxfoot.model.build import BuiltModel, build, check_mjx_supported, physics_model, to_mjx
 
 
 def _timed_twice(run, *args):
@@ -30,6 +30,7 @@ def _timed_twice(run, *args):
 
 def constraint_sizes(built: BuiltModel) -> dict:
     """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows."""
+    check_mjx_supported(built.model, f"variant {built.variant!r}")  # as `to_mjx` does
     contacts, rows = backend.per_world_sizes(physics_model(built))
     return {"nv": int(built.model.nv), "contacts": contacts, "constraint_rows": rows,
             "equality_rows": int(built.model.neq)}

@@ -90,13 +90,18 @@ def test_cli_build_and_bad_model_dir(model_dir, tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
-def test_cli_bench_refuses_a_variant_mjx_cannot_run(capsys):
-    """flex-native is MuJoCo C only: named for MJX, bench says so before timing anything."""
+def test_bench_refuses_a_variant_mjx_cannot_run(built, capsys):
+    """flex-native is MuJoCo C only: named for MJX, bench says so before timing anything, and
+    the library's constraint sizes refuse it as `to_mjx` does."""
+    from mjxfoot.bench import constraint_sizes
     from mjxfoot.cli import main
+    from mjxfoot.errors import UnsupportedFeatureError
 
     assert main(["bench", "--variants", "rigid,flex-native", "--worlds", "2"]) == 2
     err = capsys.readouterr().err
     assert "flex-native cannot run in MJX" in err and "rigid, flex" in err
+    with pytest.raises(UnsupportedFeatureError, match="flex"):
+        constraint_sizes(built["flex-native"])
 
 
 def _c_rollout(model, steps=200, seed=0):
