@@ -15,7 +15,14 @@ import numpy as np
 
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
-from mjxfoot.model.build import BuiltModel, build, check_mjx_supported, physics_model, to_mjx
+from mjxfoot.model.build import (
+    MJX_VARIANTS,
+    BuiltModel,
+    build,
+    check_mjx_supported,
+    physics_model,
+    to_mjx,
+)
 
 
 def _timed_twice(run, *args):
@@ -81,7 +88,7 @@ def gpu_memory_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
-def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=("rigid", "flex"),
+def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=MJX_VARIANTS,
               save=lambda result: None, impls=("jax",)):
     """The whole benchmark as one JSON-ready dict; `save(partial)` after each measurement, so a
     run cut short by a time limit keeps what it measured."""

@@ -82,11 +82,11 @@ def add_mjx_foot(spec, side, mesh, pos, quat, params: FootParams, flex: FlexMjxP
     mass, inertia = _vertex_inertia(params, len(mesh.vertices))
     root.mass, root.inertia, root.explicitinertial = mass * (~free).sum(), inertia, True
     sole = mesh.vertices[:, 2].min()
+    spring = _foundation(params, flex, mass)  # the same for every vertex
     for i, p in enumerate(mesh.vertices):
         if free[i]:
             _add_vertex(root, side, i, p, params, mass, inertia,
-                        collide=p[2] - sole <= flex.contact_height,
-                        spring=_foundation(params, flex, mass))
+                        collide=p[2] - sole <= flex.contact_height, spring=spring)
         else:
             root.add_site(name=c.side_name(c.PIN_SITE, side, i), pos=p, group=4)
     _add_edges(spec, side, mesh, free, params, flex, mass)
