@@ -1,5 +1,5 @@
-"""Command line: `mjxfoot train | retarget | validate-flex | validate-mjx | bench | foot-mesh |
-build`."""
+"""Command line: `mjxfoot train | retarget | validate-flex | validate-mjx | validate-solver |
+bench | foot-mesh | build`."""
 
 from __future__ import annotations
 
@@ -46,19 +46,25 @@ def cmd_validate_flex(args) -> dict:
     from mjxfoot.config_io import override
     from mjxfoot.model.build import FOOT_MESH_FILE, MESH_DIR, foot_meshes
     from mjxfoot.model.foot_params import FlexMjxParams
+    from mjxfoot.model.musculoskeletal import SolverOptions
     from mjxfoot.validate.flex_fidelity import compare
+    from mjxfoot.validate.foot_rig import RIG_SOLVER
 
     flex = FlexMjxParams()
     for assignment in args.set:
         flex = override(flex, assignment)
+    solver = SolverOptions() if args.solver else RIG_SOLVER
+    for assignment in args.solver:
+        solver = override(solver, assignment)
     mesh = foot_meshes()["r"]
-    report = compare(mesh, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve(), flex=flex)
+    report = compare(mesh, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve(), flex=flex,
+                     solver=solver)
     if args.mjx_steps:
         from mjxfoot.jax_setup import setup_jax
         from mjxfoot.validate.flex_fidelity import mjx_vs_c_rig
 
         setup_jax()
-        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps, flex=flex)
+        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps, flex=flex, solver=solver)
     return report
 
 
@@ -75,6 +81,20 @@ def cmd_validate_mjx(args) -> dict:
             out[f"{variant}/{impl}"] = {
                 "tendons": tendon_report(built.mjx_model, args.poses, impl=impl),
                 "rollout": rollout_report(built.mjx_model, args.steps, impl=impl)}
+    return out
+
+
+def cmd_validate_solver(args) -> dict:
+    from mjxfoot.model.build import build
+    from mjxfoot.validate.solver_fidelity import SETTINGS, solver_report
+
+    out = {}
+    for variant in args.variants.split(","):
+        out[variant] = solver_report(build(variant, model_dir=args.model_dir).mjx_model,
+                                     steps=args.steps, seed=args.seed)
+    # the exit code judges the model's own setting; the others are candidates, failing is news
+    model_setting = next(iter(SETTINGS))
+    out["all_pass"] = all(r["settings"][model_setting]["holds"] for r in out.values())
     return out
 
 
@@ -358,6 +378,11 @@ def parser() -> argparse.ArgumentParser:
                    help="also step the flex rig in MJX and in C this many steps (0: skip)")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a FlexMjxParams field of the flex foot, e.g. edges=spring")
+    s.add_argument("--solver", action="append", default=[], metavar="FIELD=VALUE",
+                   help="solve the flex foot with the training model's SolverOptions (8 Newton, "
+                        "16 line search) changed by FIELD=VALUE, e.g. solver=cg, iterations=4 "
+                        "(the native reference keeps the rig's converged solve); --solver "
+                        "iterations=8 alone judges the training settings")
     s.set_defaults(fn=cmd_validate_flex)
     s = sub.add_parser("validate-mjx", help="MJX against MuJoCo C: tendon lengths and a rollout")
     s.add_argument("--model-dir", default=None)
@@ -366,6 +391,13 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--variants", default="rigid", help="comma-separated: rigid, flex")
     s.add_argument("--impl", default="jax", help="MJX backend(s), comma-separated: jax, warp")
     s.set_defaults(fn=cmd_validate_mjx)
+    s = sub.add_parser("validate-solver",
+                       help="cheaper solver settings against a converged solve (MuJoCo C)")
+    s.add_argument("--model-dir", default=None)
+    s.add_argument("--variants", default="rigid,flex", help="comma-separated: rigid, flex")
+    s.add_argument("--steps", type=int, default=200)
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(fn=cmd_validate_solver)
     s = sub.add_parser("retarget", help="markers, SMPL joints or a qpos clip -> a clip (.npz)")
     s.add_argument("input")
     s.add_argument("--format", choices=("trc", "smpl", "qpos"), required=True)
@@ -542,7 +574,7 @@ def main(argv: list[str] | None = None) -> int:
         print("mjxfoot: doctor: some checks failed (see FAIL lines)", file=sys.stderr)
         return 1
     if result.get("all_pass") is False:
-        print("mjxfoot: validate-flex: some targets missed (see 'pass')", file=sys.stderr)
+        print(f"mjxfoot: {args.command}: some targets missed (see 'pass')", file=sys.stderr)
         return 1
     return 0
 

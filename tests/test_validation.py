@@ -77,3 +77,42 @@ def test_foundation_holds_each_vertex_without_edges(right_foot):
     series = ff.simulate("flex", right_foot, ff.SCENARIOS[0], ff.FootParams(), flex)
     assert abs(series[-1]["force"] - 60.0 * 9.81) < 0.05 * 60.0 * 9.81
     assert 1e-3 < series[-1]["peak_displacement"] < 2e-2
+
+
+def test_flex_solver_is_judged_against_the_converged_reference(right_foot):
+    """`compare(solver=...)` solves only the `flex` foot with it: the training model's 8 Newton
+    iterations reproduce the drop, one iteration misses its force target (measured 18.7 %)."""
+    import mujoco
+
+    from mjxfoot.model.musculoskeletal import SolverOptions
+    from mjxfoot.validate.foot_rig import RIG_SOLVER, build_rig
+
+    path = (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve()
+    drop = [s for s in ff.SCENARIOS if s.name == "drop"]
+    one = SolverOptions(iterations=1)
+    assert build_rig("flex", right_foot, 60.0, solver=one).opt.iterations == 1
+    assert build_rig("flex", right_foot, 60.0).opt.iterations == RIG_SOLVER.iterations
+    training = ff.compare(right_foot, path, scenarios=drop, solver=SolverOptions())
+    assert training["all_pass"] and training["flex_solver"]["iterations"] == 8
+    assert training["reference_solver"]["iterations"] == RIG_SOLVER.iterations
+    cheap = ff.compare(right_foot, path, scenarios=drop, solver=one)
+    assert not cheap["scenarios"]["drop"]["pass"]["force_rel"]
+    with pytest.raises(ValueError, match="timestep"):
+        build_rig("flex", right_foot, 60.0, solver=SolverOptions(timestep=0.001))
+    assert mujoco.mjtCone.mjCONE_PYRAMIDAL == build_rig("flex", right_foot, 60.0).opt.cone
+
+
+def test_solver_settings_judged_on_the_full_model(built):
+    """`validate-solver`: the model's Newton 8 matches the converged reference; Newton 4 blows up
+    under random activations (measured at 58 ms) and is reported, not crashed on."""
+    from mjxfoot.model.musculoskeletal import SolverOptions
+    from mjxfoot.validate import solver_fidelity as sf
+
+    model = built["rigid"].mjx_model
+    settings = {"model": SolverOptions(), "Newton 4": SolverOptions(iterations=4)}
+    r = sf.solver_report(model, settings, steps=60)
+    assert r["settings"]["model"]["holds"] and r["settings"]["model"]["grf_rel_dev"] < 1e-3
+    assert r["reference_mean_grf_n"] > 300  # both feet on the ground under the body's weight
+    cheap = r["settings"]["Newton 4"]
+    assert not cheap["holds"] and 0 < cheap["diverged_at_s"] < 0.12
+    assert model.opt.iterations == SolverOptions().iterations  # the caller's model untouched

@@ -112,14 +112,21 @@ def make_mjx_ready(spec: mujoco.MjSpec, solver: SolverOptions = SolverOptions())
             geom.contype, geom.conaffinity = 0, 1
         else:
             geom.contype, geom.conaffinity = 0, 0
-    opt = spec.option
+    set_solver(spec.option, solver)
+    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    return spec
+
+
+def set_solver(opt, solver: SolverOptions) -> None:
+    """Write `solver` into a spec's or model's option struct."""
+    if solver.solver not in ("newton", "cg") or solver.cone not in ("pyramidal", "elliptic"):
+        raise ValueError(f"solver {solver.solver!r} / cone {solver.cone!r}: use 'newton' or "
+                         "'cg' and 'pyramidal' or 'elliptic'")
     opt.solver = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}[
         solver.solver]
     opt.iterations = solver.iterations
     opt.ls_iterations = solver.ls_iterations
-    opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     opt.cone = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
                 "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}[solver.cone]
     opt.timestep = solver.timestep
     opt.tolerance = solver.tolerance
-    return spec

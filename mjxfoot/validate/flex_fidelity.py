@@ -15,7 +15,8 @@ import numpy as np
 from mjxfoot.constants import CALCANEUS_BODY
 from mjxfoot.model.foot_mesh import FootMesh
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
-from mjxfoot.validate.foot_rig import SIDE, build_rig
+from mjxfoot.model.musculoskeletal import SolverOptions
+from mjxfoot.validate.foot_rig import RIG_SOLVER, SIDE, build_rig
 
 GRAVITY = 9.81
 TARGETS = {"force_rel": 0.05, "cop_mm": 10.0, "contacts_rel": 0.20, "split_points": 10.0}
@@ -81,9 +82,9 @@ def _start_height(mesh: FootMesh, pitch: float, radius: float, drop: float) -> f
 
 
 def simulate(variant: str, mesh: FootMesh, sc: Scenario, foot: FootParams, flex: FlexMjxParams,
-             mesh_path=None, every: int = 5) -> list[dict]:
+             mesh_path=None, every: int = 5, solver: SolverOptions = RIG_SOLVER) -> list[dict]:
     """Metrics every `every` steps of one scenario on one foot variant (MuJoCo C)."""
-    model = build_rig(variant, mesh, sc.load_mass, foot, flex, mesh_path)
+    model = build_rig(variant, mesh, sc.load_mass, foot, flex, mesh_path, solver)
     data = mujoco.MjData(model)
     data.qpos[0] = _start_height(mesh, sc.pitch0, foot.vertex_radius, sc.drop)
     data.qpos[1] = sc.pitch0
@@ -130,16 +131,26 @@ def _differences(ref: list[dict], approx: list[dict]) -> dict:
 
 
 def compare(mesh: FootMesh, mesh_path, foot: FootParams = FootParams(),
-            flex: FlexMjxParams = FlexMjxParams(), scenarios=SCENARIOS) -> dict:
+            flex: FlexMjxParams = FlexMjxParams(), scenarios=SCENARIOS,
+            solver: SolverOptions = RIG_SOLVER) -> dict:
     """Native vs MJX-ready foot over all scenarios: summaries, differences, pass/fail per target.
 
     Differences are means over the loaded part of each run (force above 20 % of its peak), so a
     static stance is judged on its settled state and the drop and roll on their whole course.
+    `solver` is the `flex` foot's solve (the native reference keeps the rig's converged one): a
+    cheaper setting is judged by how far it moves the foot from the reference.
     """
-    report = {"targets": TARGETS, "flex": dataclasses.asdict(flex), "scenarios": {}}
+    report = {"targets": TARGETS, "flex": dataclasses.asdict(flex),
+              "flex_solver": dataclasses.asdict(solver),
+              "reference_solver": dataclasses.asdict(RIG_SOLVER), "scenarios": {}}
     for sc in scenarios:
         ref = simulate("flex-native", mesh, sc, foot, flex, mesh_path)
-        app = simulate("flex", mesh, sc, foot, flex, mesh_path)
+        try:
+            app = simulate("flex", mesh, sc, foot, flex, mesh_path, solver=solver)
+        except FloatingPointError as err:  # a cheap solve that blows up fails, it is not a crash
+            report["scenarios"][sc.name] = {"diverged": str(err),
+                                            "pass": {k: False for k in TARGETS}}
+            continue
         if sc.name.startswith("stance"):
             keep = [i for i, s in enumerate(ref) if s["t"] > sc.duration - 0.1]
             ref, app = [ref[i] for i in keep], [app[i] for i in keep]
@@ -153,11 +164,12 @@ def compare(mesh: FootMesh, mesh_path, foot: FootParams = FootParams(),
 
 
 def mjx_vs_c_rig(mesh: FootMesh, steps: int = 100, foot: FootParams = FootParams(),
-                 flex: FlexMjxParams = FlexMjxParams()) -> dict:
+                 flex: FlexMjxParams = FlexMjxParams(),
+                 solver: SolverOptions = RIG_SOLVER) -> dict:
     """The `flex` rig stepped in MJX and in MuJoCo C from the same state (a 1 cm drop, flat)."""
     from mjxfoot.validate.mjx_parity import rollout_c, rollout_mjx
 
-    model = build_rig("flex", mesh, 60.0, foot, flex)
+    model = build_rig("flex", mesh, 60.0, foot, flex, solver=solver)
     q0 = np.zeros(model.nq)
     q0[0] = _start_height(mesh, 0.0, foot.vertex_radius, 0.01)
     ctrls = np.zeros((steps, model.nu))

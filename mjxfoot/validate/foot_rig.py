@@ -16,17 +16,20 @@ from mjxfoot.model.flex_mjx import add_mjx_foot
 from mjxfoot.model.flex_native import add_native_foot
 from mjxfoot.model.foot_mesh import FootMesh
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
+from mjxfoot.model.musculoskeletal import SolverOptions, set_solver
 
 SIDE = "r"
 PITCH_ACTUATOR = "pitch_servo"
+RIG_SOLVER = SolverOptions(iterations=50, ls_iterations=50)
+"""The rig's reference solve: converged Newton (MuJoCo's default line search), the model's 2 ms."""
 
 
-def rig_spec(load_mass: float, timestep: float = 0.002) -> mujoco.MjSpec:
+def rig_spec(load_mass: float, solver: SolverOptions = RIG_SOLVER) -> mujoco.MjSpec:
+    if solver.timestep != RIG_SOLVER.timestep:
+        raise ValueError(f"rig timestep {solver.timestep}: the rig compares feet sample by sample "
+                         f"at {RIG_SOLVER.timestep} s; change the solver, not the step")
     spec = mujoco.MjSpec()
-    spec.option.timestep = timestep
-    spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
-    spec.option.iterations = 50
-    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    set_solver(spec.option, solver)
     spec.worldbody.add_geom(name=c.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1],
                             contype=1, conaffinity=1)
     body = spec.worldbody.add_body(name=c.CALCANEUS_BODY[SIDE], pos=[0, 0, 0], mass=load_mass,
@@ -41,9 +44,10 @@ def rig_spec(load_mass: float, timestep: float = 0.002) -> mujoco.MjSpec:
 
 
 def build_rig(variant: str, mesh: FootMesh, load_mass: float, foot: FootParams = FootParams(),
-              flex: FlexMjxParams = FlexMjxParams(), mesh_path=None) -> mujoco.MjModel:
+              flex: FlexMjxParams = FlexMjxParams(), mesh_path=None,
+              solver: SolverOptions = RIG_SOLVER) -> mujoco.MjModel:
     """The rig with a `flex` or `flex-native` foot. Foot frame = rig frame shifted so sole z = 0."""
-    spec = rig_spec(load_mass)
+    spec = rig_spec(load_mass, solver)
     pos = -mesh.sole_point() * [0, 0, 1]
     quat = np.array([1.0, 0, 0, 0])
     if variant == "flex":
