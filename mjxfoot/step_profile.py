@@ -120,19 +120,20 @@ class StepSetting:
     """False: MJX gets the full model, drawing-only geoms and marker sites included."""
 
 
-DEFAULT_SETTINGS = (
-    StepSetting("baseline (8 Newton, 16 line search, highest)"),
-    StepSetting("full model (visual geoms, marker sites)", lean=False),
-    StepSetting("precision default", precision="default"),
-    StepSetting("line search 8", ms.SolverOptions(ls_iterations=8)),
-    StepSetting("line search 4", ms.SolverOptions(ls_iterations=4)),
-    StepSetting("Newton 4", ms.SolverOptions(iterations=4)),
-    StepSetting("Newton 4, line search 4", ms.SolverOptions(iterations=4, ls_iterations=4)),
-    StepSetting("tolerance 1e-5", ms.SolverOptions(tolerance=1e-5)),
-    StepSetting("CG 20, line search 8", ms.SolverOptions(solver="cg", iterations=20,
-                                                         ls_iterations=8)),
-    StepSetting("elliptic cone", ms.SolverOptions(cone="elliptic")),
-)
+def _default_settings() -> tuple[StepSetting, ...]:
+    """The model as built, its full (non-lean) form, default precision, then every candidate
+    solver setting of `mjxfoot validate-solver`, which says which of them the model can take."""
+    from mjxfoot.validate.solver_fidelity import SETTINGS
+
+    model_setting, *candidates = SETTINGS.items()
+    return (StepSetting(f"baseline, {model_setting[0]}, precision highest",
+                        model_setting[1]),
+            StepSetting("full model (visual geoms, marker sites)", lean=False),
+            StepSetting("precision default", precision="default"),
+            *(StepSetting(name, solver) for name, solver in candidates))
+
+
+DEFAULT_SETTINGS = _default_settings()
 
 
 def settings_times(variant: str, worlds: int, steps: int = 100,

@@ -25,7 +25,7 @@ GRF_TOLERANCE = 0.05
 BADQPOS/BADQVEL/BADQACC warnings)."""
 
 SETTINGS = {
-    "Newton 8, line search 16 (the model's)": SolverOptions(),
+    "the model's: Newton 8, line search 16": SolverOptions(),
     "line search 8": SolverOptions(ls_iterations=8),
     "line search 4": SolverOptions(ls_iterations=4),
     "Newton 6": SolverOptions(iterations=6),
@@ -57,7 +57,8 @@ def rollout(model: mujoco.MjModel, solver: SolverOptions, ctrls: np.ndarray) -> 
         data.ctrl[:] = u
         mujoco.mj_step(model, data)
         if any(data.warning[w].number for w in BAD):
-            diverged_at = round((i + 1) * model.opt.timestep, 6)  # data.time restarted with the reset
+            # data.time restarted with MuJoCo's reset: count the steps instead
+            diverged_at = round((i + 1) * model.opt.timestep, 6)
             break
         qpos.append(data.qpos.copy())
         total = 0.0
