@@ -102,3 +102,42 @@ def test_warp_env_agrees_with_the_jax_env_on_a_control_step(env, fns, model_dir)
         ours = fns["step"](start, a)
         np.testing.assert_allclose(theirs.data.qpos[i], ours.data.qpos, atol=5e-3)
         np.testing.assert_allclose(theirs.reward[i], ours.reward, rtol=2e-2)
+
+
+def test_reference_is_grounded_for_each_foot(model_dir):
+    """Each clip frame's root height is shifted so the variant's lowest contact point touches
+    the floor: the shipped clip floats the rigid model up to ~27 mm in mid-stance and sinks the
+    flex foot ~31 mm at heel strike; grounded, any phase starts within 0.5 mm of the floor.
+    Only the height column changes; `ground_reference=False` keeps the clip's heights."""
+    import mujoco
+
+    from mjxfoot import constants as c
+    from mjxfoot.envs.reference import lookup, lowest_point
+
+    def heights(env, phases):
+        m, d = env.built.model, mujoco.MjData(env.built.model)
+        out = []
+        for t in phases:
+            mujoco.mj_resetDataKeyframe(m, d, m.key(c.INIT_KEY).id)
+            d.qpos[env.built.skeletal_qpos] = np.asarray(lookup(env.ref, t)[0])
+            mujoco.mj_fwdPosition(m, d)
+            out.append(lowest_point(m, d))
+        return np.array(out)
+
+    for variant in ("rigid", "flex"):
+        env = ImitationEnv(EnvConfig.tiny(variant=variant), model_dir=model_dir,
+                           mjx_model=False)
+        raw = ImitationEnv(EnvConfig.tiny(variant=variant, ground_reference=False),
+                           model_dir=model_dir, mjx_model=False)
+        phases = np.random.default_rng(0).uniform(0.0, env.ref.period, 12)
+        assert np.abs(heights(env, phases)).max() < 5e-4, variant
+        assert np.abs(heights(raw, phases)).max() > 1e-2, variant  # what grounding fixes
+        assert 0 < np.abs(env.ground_shift).max() < 0.05
+        h = env.skeletal_names.index(c.HEIGHT_JOINT)
+        others = np.arange(len(env.skeletal_names)) != h
+        np.testing.assert_array_equal(np.asarray(env.ref.qpos)[:, others],
+                                      np.asarray(raw.ref.qpos)[:, others])
+        dz = np.asarray(env.ref.qvel)[:, h] - np.asarray(raw.ref.qvel)[:, h]
+        dt = env.ref.dt  # the height velocity follows the shift (the clip loops)
+        expect = (np.roll(env.ground_shift, -1) - np.roll(env.ground_shift, 1)) / (2 * dt)
+        np.testing.assert_allclose(dz, expect, atol=1e-4)

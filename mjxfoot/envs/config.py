@@ -24,6 +24,10 @@ class EnvConfig:
     """MJX backend: 'jax' (MJX's JAX backend) or 'warp' (MuJoCo Warp; `mjxfoot.model.backend`)."""
     clip: str = "models/clips/opensim_walk_cycle.npz"
     """Reference clip (the clip format of mjxfoot.retarget.clip); it loops."""
+    ground_reference: bool = True
+    """Shift each clip frame's root height so the variant's lowest contact point touches the
+    floor (`reference.ground`): resets start on the ground, not in the air or inside it. For
+    walking clips (a foot down in every frame); False keeps the clip's heights."""
     ctrl_dt: float = 0.02
     """Control period, s (50 Hz)."""
     substeps: int = 10

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from mjxfoot import constants as c
 from mjxfoot.envs import rewards
 from mjxfoot.envs.config import EnvConfig
-from mjxfoot.envs.reference import from_clip, lookup, phase
+from mjxfoot.envs.reference import from_clip, ground, lookup, phase
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
 from mjxfoot.model.build import build, physics_model, to_mjx
@@ -64,6 +65,10 @@ class ImitationEnv:
         self._initial = self.initial_data() if mjx_model else None
         self.skeletal_names = self.built.skeletal_joint_names
         self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)
+        self.ground_shift = np.zeros(self.ref.qpos.shape[0])
+        if config.ground_reference:
+            self.ref, self.ground_shift = ground(self.ref, m, self.built.skeletal_qpos,
+                                                 self.skeletal_names)
         self.skel_q = jnp.asarray(self.built.skeletal_qpos)
         self.skel_v = jnp.asarray(self.built.skeletal_qvel)
         coupled = {m.joint(m.eq_obj1id[i]).name for i in range(m.neq)

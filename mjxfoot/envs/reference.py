@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from flax import struct
 
@@ -34,6 +35,51 @@ def from_clip(clip: Clip, joint_names: list[str]) -> Reference:
     advance[f] = q[-1, f] - q[0, f] + (q[-1, f] - q[-2, f])
     return Reference(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32),
                      jnp.asarray(advance, jnp.float32), 1.0 / clip.fps)
+
+
+def lowest_point(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Height above the floor of the lowest point that can touch it (m, negative: inside):
+    every geom that collides with the floor, and native flex vertices (not geoms)."""
+    floor = model.geom(c.FLOOR_GEOM).id
+    heights = [mujoco.mj_geomDistance(model, data, g, floor, 10.0, None)
+               for g in range(model.ngeom) if g != floor and _touches(model, g, floor)]
+    if model.nflex:
+        heights.append(float(np.min(data.flexvert_xpos[:, 2] - np.repeat(
+            model.flex_radius, model.flex_vertnum)) - data.geom_xpos[floor, 2]))
+    if not heights:
+        raise ValueError("no geom or flex vertex of the model can touch the floor")
+    return float(min(heights))
+
+
+def _touches(model: mujoco.MjModel, g: int, floor: int) -> bool:
+    return bool(model.geom_contype[g] & model.geom_conaffinity[floor]
+                or model.geom_conaffinity[g] & model.geom_contype[floor])
+
+
+def ground(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
+           joint_names: list[str]) -> tuple[Reference, np.ndarray]:
+    """The reference with each frame's root height shifted so the model's lowest contact point
+    touches the floor, and the height velocity by the shift's rate; returns the shifts [T] (m).
+
+    A clip's heights come from another body (the subject's, or the rigid foot for the flex
+    one): MS-Human-700 on the OpenSim walk floats up to 27 mm in mid-stance and its flex foot sinks
+    31 mm into the floor at heel strike, so a reset there starts in the air or inside the ground.
+    Walking keeps a foot on the ground in every frame, which is what this assumes (a running
+    clip, with flight, keeps its own heights: `EnvConfig.ground_reference=False`)."""
+    data = mujoco.MjData(model)
+    h = joint_names.index(c.HEIGHT_JOINT)
+    q = np.asarray(ref.qpos, np.float64)
+    shift = np.zeros(len(q))
+    for i, frame in enumerate(q):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
+        data.qpos[skeletal_qpos] = frame
+        mujoco.mj_fwdPosition(model, data)
+        shift[i] = -lowest_point(model, data)
+    rate = (np.roll(shift, -1) - np.roll(shift, 1)) / (2 * ref.dt)  # the clip loops
+    q[:, h] += shift
+    v = np.asarray(ref.qvel, np.float64)
+    v[:, h] += rate
+    return ref.replace(qpos=jnp.asarray(q, jnp.float32), qvel=jnp.asarray(v, jnp.float32)), shift
 
 
 def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
