@@ -86,15 +86,14 @@ def cmd_validate_mjx(args) -> dict:
 
 def cmd_validate_solver(args) -> dict:
     from mjxfoot.model.build import build
-    from mjxfoot.validate.solver_fidelity import SETTINGS, solver_report
+    from mjxfoot.validate.solver_fidelity import MODEL_SETTING, solver_report
 
     out = {}
     for variant in args.variants.split(","):
         out[variant] = solver_report(build(variant, model_dir=args.model_dir).mjx_model,
                                      steps=args.steps, seed=args.seed)
     # the exit code judges the model's own setting; the others are candidates, failing is news
-    model_setting = next(iter(SETTINGS))
-    out["all_pass"] = all(r["settings"][model_setting]["holds"] for r in out.values())
+    out["all_pass"] = all(r["settings"][MODEL_SETTING]["holds"] for r in out.values())
     return out
 
 

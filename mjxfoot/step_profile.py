@@ -123,14 +123,13 @@ class StepSetting:
 def _default_settings() -> tuple[StepSetting, ...]:
     """The model as built, its full (non-lean) form, default precision, then every candidate
     solver setting of `mjxfoot validate-solver`, which says which of them the model can take."""
-    from mjxfoot.validate.solver_fidelity import SETTINGS
+    from mjxfoot.validate.solver_fidelity import MODEL_SETTING, SETTINGS
 
-    model_setting, *candidates = SETTINGS.items()
-    return (StepSetting(f"baseline, {model_setting[0]}, precision highest",
-                        model_setting[1]),
+    return (StepSetting(f"baseline, {MODEL_SETTING}, precision highest", SETTINGS[MODEL_SETTING]),
             StepSetting("full model (visual geoms, marker sites)", lean=False),
             StepSetting("precision default", precision="default"),
-            *(StepSetting(name, solver) for name, solver in candidates))
+            *(StepSetting(name, solver) for name, solver in SETTINGS.items()
+              if name != MODEL_SETTING))
 
 
 DEFAULT_SETTINGS = _default_settings()

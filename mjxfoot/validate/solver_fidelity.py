@@ -24,8 +24,10 @@ GRF_TOLERANCE = 0.05
 (the flex foot's force target, docs/flex_approximation.md) and never blows up (MuJoCo C's
 BADQPOS/BADQVEL/BADQACC warnings)."""
 
+MODEL_SETTING = "the model's: Newton 8, line search 16"
+"""The `SETTINGS` entry the model is built with (`SolverOptions()`); the others are candidates."""
 SETTINGS = {
-    "the model's: Newton 8, line search 16": SolverOptions(),
+    MODEL_SETTING: SolverOptions(),
     "line search 8": SolverOptions(ls_iterations=8),
     "line search 4": SolverOptions(ls_iterations=4),
     "Newton 6": SolverOptions(iterations=6),
