@@ -1,25 +1,31 @@
 #!/bin/bash
-# Pack what the GPU machine lacks (mujoco, mujoco-mjx, trimesh, tqdm, tensorboardX wheels from
-# .whl/, warp-lang 1.18 for impl=warp, and the MS-Human-700 model from .devshared/) into one
-# xz tarball split in two parts, .devpack1/ and .devpack2/, each under the device tool's 64 MiB
-# carry limit (warp's CUDA library alone is 81 MB compressed). Carry .devpack1 in one call and
-# .devpack2 in the next while the machine is warm; gpu_run.sh unpacks them (benchmarks/gpu_env.sh).
+# Pack what the GPU machine lacks for the device tool's 64 MiB carry limit, in two parts:
+#   .devpack1/base.tar.xz  mujoco, mujoco-mjx, trimesh, tqdm, tensorboardX (from .whl/) and the
+#                          MS-Human-700 model (from .devshared/): enough for the JAX backend
+#   .devpack1/warp.1, .devpack2/warp.2  warp-lang 1.18 (impl=warp), one xz stream cut in two
+#                          (warp's CUDA library alone is 81 MB compressed)
+# So the machine's first call (carry [".devpack1"]) can already run JAX-backend work, and the
+# second (carry [".devpack2"], while warm) adds MuJoCo Warp; benchmarks/gpu_env.sh unpacks them.
 # Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/)
 set -euo pipefail
+limit=$(( 63 * 1024 * 1024 ))  # a part's budget, below the carry limit
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
-mkdir -p "$work/site" "$work/devshared"
+mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
 python3 -m pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 \
   -d "$work/wheels" warp-lang==1.18.0
-for w in .whl/*.whl "$work"/wheels/*.whl; do
-  python3 -c "import sys, zipfile; zipfile.ZipFile(sys.argv[1]).extractall(sys.argv[2])" "$w" "$work/site"
-done
+unzip() { python3 -c "import sys, zipfile; zipfile.ZipFile(sys.argv[1]).extractall(sys.argv[2])" "$@"; }
+for w in .whl/*.whl; do unzip "$w" "$work/base/site"; done
+for w in "$work"/wheels/*.whl; do unzip "$w" "$work/warp/site"; done
 # warp's CPU compiler (warp-clang.so, 69 MB) is optional at runtime; the GPU runs CUDA kernels
-rm -rf "$work"/site/warp/bin/warp-clang.so "$work"/site/warp/examples "$work"/site/warp/tests
-cp -r .devshared/models "$work/devshared/"
-tar cf - -C "$work" site devshared | xz -T0 -7 > "$work/pack.tar.xz"
+rm -rf "$work"/warp/site/warp/bin/warp-clang.so "$work"/warp/site/warp/examples "$work"/warp/site/warp/tests
+cp -r .devshared/models "$work/base/devshared/"
+tar cf - -C "$work/base" site devshared | xz -T0 -7 > "$work/base.tar.xz"
+tar cf - -C "$work/warp" site | xz -T0 -7 > "$work/warp.tar.xz"
 rm -rf .devpack1 .devpack2 && mkdir -p .devpack1 .devpack2
-size=$(stat -c %s "$work/pack.tar.xz"); half=$(( (size + 1) / 2 ))
-head -c "$half" "$work/pack.tar.xz" > .devpack1/part
-tail -c +$(( half + 1 )) "$work/pack.tar.xz" > .devpack2/part
+cp "$work/base.tar.xz" .devpack1/
+first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) ))
+head -c "$first" "$work/warp.tar.xz" > .devpack1/warp.1
+tail -c +$(( first + 1 )) "$work/warp.tar.xz" > .devpack2/warp.2
+[ "$(stat -c %s .devpack2/warp.2)" -le "$limit" ] || { echo "warp.2 is over the carry limit"; exit 1; }
 for p in .devpack1 .devpack2; do grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude; done
-ls -la .devpack1/part .devpack2/part
+du -cb .devpack1/* ; du -cb .devpack2/*

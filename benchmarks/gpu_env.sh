@@ -1,23 +1,32 @@
 #!/bin/bash
-# Sourced by the GPU scripts: make mjxfoot importable on the device machine. With the two-part
-# pack (benchmarks/gpu_bundle.sh, includes warp): each part is kept in /tmp when it arrives (the
-# machine keeps /tmp while warm), and once both are there they are unpacked into /tmp/pack. Else
-# the carried .whl/ (no warp) is installed as before.
-for i in 1 2; do [ -f .devpack$i/part ] && [ ! -f /tmp/devpack$i ] && cp .devpack$i/part /tmp/devpack$i; done
-if [ ! -d /tmp/pack/site ] && [ -f /tmp/devpack1 ] && [ -f /tmp/devpack2 ]; then
-  python3 - <<'PY' || exit 1
-import io, lzma, tarfile
-data = open("/tmp/devpack1", "rb").read() + open("/tmp/devpack2", "rb").read()
-tarfile.open(fileobj=io.BytesIO(lzma.decompress(data))).extractall("/tmp/pack")
+# Sourced by the GPU scripts: make mjxfoot importable on the device machine. With the pack of
+# benchmarks/gpu_bundle.sh: each carried part is kept in /tmp/devpack (the machine keeps /tmp
+# while warm); the base (mujoco, mujoco-mjx, the model: the JAX backend) is unpacked into
+# /tmp/pack as soon as it is here, warp once both of its halves are. Else the carried .whl/
+# (no warp) is installed as before.
+mkdir -p /tmp/devpack /tmp/pack
+for f in .devpack1/* .devpack2/*; do
+  [ -f "$f" ] && [ ! -f "/tmp/devpack/${f##*/}" ] && cp "$f" /tmp/devpack/
+done
+python3 - <<'PY' || exit 1
+import io, lzma, os, tarfile
+d = "/tmp/devpack"
+def unpack(parts, done):
+    if os.path.exists(done) or not all(os.path.exists(f"{d}/{p}") for p in parts):
+        return
+    data = b"".join(open(f"{d}/{p}", "rb").read() for p in parts)
+    tarfile.open(fileobj=io.BytesIO(lzma.decompress(data))).extractall("/tmp/pack")
+unpack(["base.tar.xz"], "/tmp/pack/site/mujoco")
+unpack(["warp.1", "warp.2"], "/tmp/pack/site/warp")
 PY
-fi
-if [ -d /tmp/pack/site ]; then
+if [ -d /tmp/pack/site/mujoco ]; then
   export PYTHONPATH=/tmp/pack/site:$PWD MJXFOOT_MSHUMAN_DIR=/tmp/pack/devshared/models/ms-human-700
+  [ -d /tmp/pack/site/warp ] || echo "gpu_env.sh: the JAX backend only; impl=warp once .devpack2 is carried (while warm)"
 elif [ -d .whl ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
   [ -d .devshared/models/ms-human-700 ] && export MJXFOOT_MSHUMAN_DIR=$PWD/.devshared/models/ms-human-700
 else
-  echo "gpu_env.sh: only part of the pack is here (carry .devpack2 next, while warm)"; return 3 2>/dev/null || exit 3
+  echo "gpu_env.sh: no pack here: carry .devpack1 (benchmarks/gpu_bundle.sh) or .whl"; return 3 2>/dev/null || exit 3
 fi
 export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache WARP_CACHE_PATH=/tmp/warpcache
