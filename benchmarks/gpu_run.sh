@@ -60,7 +60,7 @@ if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: w
 fi
 if [ "${SWEEP_S:-0}" -gt 0 ]; then  # how many vmapped runs fit, and the cost per run
   timeout -s ABRT -k 10 "$SWEEP_S" python3 -m mjxfoot.cli bench --sweep "${SWEEP_K:-1,4,16,64}" \
-    --worlds "${SWEEP_WORLDS:-1024}" --learners ppo --variants rigid --steps 3 \
+    --worlds "${SWEEP_WORLDS:-1024}" --impl "${IMPL:-jax}" --learners ppo --variants rigid --steps 3 \
     --out "$OUT/bench_sweep.json" > "$OUT/bench_sweep.log" 2>&1
   echo "sweep rc=$?"; tail -c 600 "$OUT/bench_sweep.log"
 fi

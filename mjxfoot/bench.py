@@ -201,13 +201,13 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
 
 
 def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int,
-                           iterations: int = 3, preset: str = "paper") -> dict:
+                           iterations: int = 3, preset: str = "paper", impl: str = "jax") -> dict:
     """Throughput of `members` vmapped training runs of `worlds` worlds each (one compiled
     function, `mjxfoot sweep`): all members' control steps per second, and per member."""
     from mjxfoot.envs import wrappers
     from mjxfoot.rl import sweep
 
-    env, agent, step = _bench_learner(variant, learner, worlds, preset)
+    env, agent, step = _bench_learner(variant, learner, worlds, preset, impl)
     member_list = [{"seed": s, "learning_rate": agent.config.learning_rate}
                    for s in range(members)]
     ts, states = sweep.init_members(agent, lambda k: wrappers.batch_reset(env, k, worlds),
@@ -215,7 +215,7 @@ def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int
     compile_s, elapsed = _time_iterations(sweep.batched_iteration(agent, step), ts, states,
                                           agent.prefill_iterations, iterations)
     total = members * agent.steps_per_iteration * iterations / elapsed
-    return {"variant": variant, "learner": learner, "members": members, "worlds": worlds,
-            "preset": preset, "train_steps_per_s": total, "per_member_steps_per_s":
-            total / members, "compile_s": compile_s, "run_s": elapsed,
+    return {"variant": variant, "impl": impl, "learner": learner, "members": members,
+            "worlds": worlds, "preset": preset, "train_steps_per_s": total,
+            "per_member_steps_per_s": total / members, "compile_s": compile_s, "run_s": elapsed,
             "peak_memory_bytes": gpu_memory_bytes()}

@@ -121,16 +121,18 @@ def cmd_bench(args) -> dict:
         from mjxfoot.bench import sweep_steps_per_second
 
         rows = []
-        for k in (int(x) for x in args.sweep.split(",")):
-            try:
-                rows.append(sweep_steps_per_second(args.variants.split(",")[0],
-                                                   args.learners.split(",")[0], k, worlds[0],
-                                                   args.steps, args.preset))
-            except Exception as err:  # out of device memory ends the scan: that is the answer
-                rows.append({"members": k, "error": f"{type(err).__name__}: {str(err)[:300]}"})
+        for impl in args.impl.split(","):
+            for k in (int(x) for x in args.sweep.split(",")):
+                try:
+                    rows.append(sweep_steps_per_second(
+                        args.variants.split(",")[0], args.learners.split(",")[0], k, worlds[0],
+                        args.steps, args.preset, impl=impl))
+                except Exception as err:  # out of device memory ends the scan: the answer
+                    rows.append({"impl": impl, "members": k,
+                                 "error": f"{type(err).__name__}: {str(err)[:300]}"})
+                    save({"sweep": rows})
+                    break
                 save({"sweep": rows})
-                break
-            save({"sweep": rows})
         return {"sweep": rows}
     if args.train:
         from mjxfoot.bench import train_steps_per_second

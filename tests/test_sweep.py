@@ -3,12 +3,17 @@
 import dataclasses
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_ppo import _point_env
 
 from mjxfoot.config_io import ConfigError
-from mjxfoot.rl import loop, sweep
+from mjxfoot.envs import wrappers
+from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.model.backend import warp_installed
+from mjxfoot.rl import dynsyn, loop, sweep
+from mjxfoot.rl.config import resolve
 from mjxfoot.rl.ppo import PPO, PPOConfig
 from mjxfoot.rl.sac import SAC, SACConfig
 
@@ -83,3 +88,29 @@ def test_sweep_file_errors_and_results_table(tmp_path):
     sweep.write_results(tmp_path, {"group0: base": rows}, spec)
     assert (tmp_path / "results.png").stat().st_size > 5000
     assert "## group0: base" in (tmp_path / "results.md").read_text()
+
+
+@pytest.mark.skipif(not warp_installed(), reason="warp-lang not installed")
+def test_warp_members_equal_single_runs_on_the_model(model_dir):
+    """On a GPU the paper preset trains with MuJoCo Warp, whose contact buffer is sized for a
+    batch of worlds: vmapped over members too, each member must still step as its own run."""
+    cfg = resolve("tiny", "rigid", "ppo", ("ppo.worlds=4", "env.impl=warp"))
+    env = ImitationEnv(cfg.env, model_dir=model_dir)
+    amap = dynsyn.ActionMap.dynsyn(dynsyn.grouping_for(env.built, cfg.dynsyn), cfg.dynsyn)
+    learner, _ = loop.make_learner(cfg, env.obs_size, env.action_size, amap)
+    step = wrappers.batch_step(env)
+    member_list = [{"seed": s, "learning_rate": lr} for s, lr in ((0, 1e-3), (1, 4e-3))]
+    ts, states, metrics = sweep.batched_iteration(learner, step)(
+        *sweep.init_members(learner, lambda k: wrappers.batch_reset(env, k, 4), member_list))
+    for k, member in enumerate(member_list):
+        key_learner, key_env = jax.random.split(jax.random.PRNGKey(member["seed"]))
+        single = learner.init(key_learner).replace(
+            hparams={"learning_rate": jnp.float32(member["learning_rate"])})
+        reset = jax.jit(lambda key: wrappers.batch_reset(env, key, 4))
+        single, single_states, single_metrics = jax.jit(learner.make_iteration(step))(
+            single, reset(key_env))
+        np.testing.assert_allclose(states.data.qpos[k], single_states.data.qpos, atol=1e-6)
+        assert float(metrics["train/reward_per_step"][k]) == pytest.approx(
+            float(single_metrics["train/reward_per_step"]), rel=1e-5)
+        for a, b in zip(jax.tree.leaves(single.actor), jax.tree.leaves(ts.actor), strict=True):
+            np.testing.assert_allclose(b[k], a, rtol=2e-4, atol=2e-6)
