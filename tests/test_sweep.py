@@ -102,13 +102,13 @@ def test_warp_members_equal_single_runs_on_the_model(model_dir):
     member_list = [{"seed": s, "learning_rate": lr} for s, lr in ((0, 1e-3), (1, 4e-3))]
     ts, states, metrics = sweep.batched_iteration(learner, step)(
         *sweep.init_members(learner, lambda k: wrappers.batch_reset(env, k, 4), member_list))
+    reset = jax.jit(lambda key: wrappers.batch_reset(env, key, 4))
+    iteration = jax.jit(learner.make_iteration(step))  # one compile for both single runs
     for k, member in enumerate(member_list):
         key_learner, key_env = jax.random.split(jax.random.PRNGKey(member["seed"]))
         single = learner.init(key_learner).replace(
             hparams={"learning_rate": jnp.float32(member["learning_rate"])})
-        reset = jax.jit(lambda key: wrappers.batch_reset(env, key, 4))
-        single, single_states, single_metrics = jax.jit(learner.make_iteration(step))(
-            single, reset(key_env))
+        single, single_states, single_metrics = iteration(single, reset(key_env))
         np.testing.assert_allclose(states.data.qpos[k], single_states.data.qpos, atol=1e-6)
         assert float(metrics["train/reward_per_step"][k]) == pytest.approx(
             float(single_metrics["train/reward_per_step"]), rel=1e-5)
