@@ -13,9 +13,9 @@ work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
 python3 -m pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 \
   -d "$work/wheels" warp-lang==1.18.0
-unzip() { python3 -c "import sys, zipfile; zipfile.ZipFile(sys.argv[1]).extractall(sys.argv[2])" "$@"; }
-for w in .whl/*.whl; do unzip "$w" "$work/base/site"; done
-for w in "$work"/wheels/*.whl; do unzip "$w" "$work/warp/site"; done
+extract_wheel() { python3 -c "import sys, zipfile; zipfile.ZipFile(sys.argv[1]).extractall(sys.argv[2])" "$@"; }
+for w in .whl/*.whl; do extract_wheel "$w" "$work/base/site"; done
+for w in "$work"/wheels/*.whl; do extract_wheel "$w" "$work/warp/site"; done
 # warp's CPU compiler (warp-clang.so, 69 MB) is optional at runtime; the GPU runs CUDA kernels
 rm -rf "$work"/warp/site/warp/bin/warp-clang.so "$work"/warp/site/warp/examples "$work"/warp/site/warp/tests
 cp -r .devshared/models "$work/base/devshared/"
