@@ -4,6 +4,10 @@
 # while warm); the base (mujoco, mujoco-mjx, the model: the JAX backend) is unpacked into
 # /tmp/pack as soon as it is here, warp once both of its halves are. Else the carried .whl/
 # (no warp) is installed as before.
+# an active environment that already runs mjxfoot (this repository's .venv) is used as it is
+if [ -n "${VIRTUAL_ENV:-}" ] && python3 -c "import mujoco, mjxfoot" 2>/dev/null; then
+  export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1; return 0 2>/dev/null || exit 0
+fi
 mkdir -p /tmp/devpack /tmp/pack
 for f in .devpack1/* .devpack2/*; do
   [ -f "$f" ] && [ ! -f "/tmp/devpack/${f##*/}" ] && cp "$f" /tmp/devpack/

@@ -3,20 +3,26 @@
 # Here: keep each run as .devruns/NAME.tar.gz (ignored through .git/info/exclude); carry
 # [".whl", ".devshared", ".devruns"] (or, for impl=warp, the two-part pack of
 # benchmarks/gpu_bundle.sh in the machine's first two calls, then [".devruns"]); on the device:
-#   NAME=rigid-ppo STAGE=rigid LEARNER=ppo MINUTES=8 bash benchmarks/gpu_train.sh
-#   NAME=flex-ppo STAGE=flex LEARNER=ppo INIT=rigid-ppo MINUTES=8 bash benchmarks/gpu_train.sh
-# It unpacks .devruns/NAME.tar.gz if there (then --resume), trains at most MINUTES (compile
-# included), and packs the run back into $OUT/NAME.tar.gz (copy it to .devruns/ for the next
-# chunk; a warm machine resumes from its own /tmp/runs/NAME, so its next call needs no carry) beside
-# metrics.jsonl, policy.npz and the log. NEW passes flags to a new run only (e.g.
-# "--set env.clip=models/clips/rigid_policy.npz"), EXTRA to every chunk (resumable overrides:
-# eval_every, total_steps, ...).
+#   NAME=rigid-ppo STAGE=rigid LEARNER=ppo CALL_S=570 bash benchmarks/gpu_train.sh
+#   NAME=flex-ppo STAGE=flex LEARNER=ppo INIT=rigid-ppo CALL_S=570 bash benchmarks/gpu_train.sh
+# It unpacks .devruns/NAME.tar.gz if there (then --resume), trains until the call's budget is
+# spent (CALL_S, the seconds the device call was given, default 570: the time already taken by
+# unpacking and a margin for the last evaluation, checkpoint and pack come off it; MINUTES caps
+# it), and packs the run into $OUT/NAME.tar.gz (copy it to .devruns/ for the next chunk; a warm
+# machine resumes from its own /tmp/runs/NAME, so its next call needs no carry) beside
+# metrics.jsonl, policy.npz and the log. The pack is also refreshed after every checkpoint
+# (every CKPT_S seconds, default 120), so a call killed at its limit still brings the last one
+# back. One run at a time: two runs on one H200 each got half the steps/s of one (2026-12-16).
+# NEW passes flags to a new run only (e.g. "--set env.clip=models/clips/rigid_policy.npz"), EXTRA
+# to every chunk (resumable overrides: eval_every, total_steps, ...).
 set -uo pipefail
 source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}; NAME=${NAME:?}; STAGE=${STAGE:-rigid}; LEARNER=${LEARNER:-ppo}
 mkdir -p /tmp/runs
-args=(--stage "$STAGE" --learner "$LEARNER" --preset paper --run-dir "/tmp/runs/$NAME"
-      --max-minutes "${MINUTES:-8}" --no-progress --set keep_checkpoints=1)
+# minutes left for training: the call's budget less what unpacking took and a 75 s margin
+minutes() { python3 -c "print(round(max(1.0, min(${MINUTES:-60}, (${CALL_S:-570} - $SECONDS - 75) / 60)), 2))"; }
+args=(--stage "$STAGE" --learner "$LEARNER" --preset "${PRESET:-paper}" --run-dir "/tmp/runs/$NAME"
+      --no-progress --set keep_checkpoints=1 --set "checkpoint_every_s=${CKPT_S:-120}")
 # a warm machine still holds a run's last chunk (at least as new as any carried copy)
 held() { ls "/tmp/runs/$1/checkpoints" 2>/dev/null | grep -qx "[0-9]*"; }
 if held "$NAME"; then
@@ -37,9 +43,28 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.t
 # seconds (its first comes once the programs are compiled), dump every thread's stack
 # (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache.
 lines() { cat "/tmp/runs/$NAME/metrics.jsonl" 2>/dev/null | wc -l; }
+# The run as it stands into $OUT/NAME/NAME.tgz.0, .1, ... (a checkpoint of 4,096 worlds is over
+# the 16 MiB a returned file may hold; here: cat NAME/NAME.tgz.* > .devruns/NAME.tar.gz). Written
+# aside, then swapped in, so a kill mid-pack leaves the last complete one.
+pack() {
+  rm -rf "$OUT/.new_$NAME"; mkdir -p "$OUT/.new_$NAME"
+  tar czf - --exclude tensorboard -C /tmp/runs "$NAME" 2>/dev/null |
+    split -b 15m -d -a 1 - "$OUT/.new_$NAME/$NAME.tgz." &&
+    { rm -rf "$OUT/$NAME"; mv "$OUT/.new_$NAME" "$OUT/$NAME"; }
+  cp "/tmp/runs/$NAME/metrics.jsonl" "$OUT/metrics_$NAME.jsonl" 2>/dev/null
+}
+# re-pack whenever the newest checkpoint changes
+packer() {
+  local seen="" now
+  while sleep 10; do
+    now=$(ls "/tmp/runs/$NAME/checkpoints" 2>/dev/null | grep -x "[0-9]*" | sort -n | tail -1)
+    [ -n "$now" ] && [ "$now" != "$seen" ] && sleep 5 && pack && seen=$now
+  done
+}
 train() {
   local n0; n0=$(lines)
-  python3 -m mjxfoot.cli train "${args[@]}" ${EXTRA:-} >> "$OUT/train_$NAME.log" 2>&1 &
+  python3 -m mjxfoot.cli train "${args[@]}" --max-minutes "$(minutes)" ${EXTRA:-} \
+    >> "$OUT/train_$NAME.log" 2>&1 &
   local pid=$! t=0
   while kill -0 $pid 2>/dev/null; do
     sleep 5; t=$((t + 5))
@@ -51,14 +76,14 @@ train() {
   done
   wait $pid
 }
+packer & packer_pid=$!
 train; rc=$?
 if [ $rc -eq 124 ] && [ -d "/tmp/runs/$NAME" ]; then
   export MJXFOOT_JAX_CACHE=/tmp/jaxcache-fresh-$$; echo "retry on a fresh cache"
-  left=$(python3 -c "print(max(1.0, ${MINUTES:-8} - $SECONDS / 60))")
-  args+=(--max-minutes "$left"); train; rc=$?
+  train; rc=$?
 fi
+kill $packer_pid 2>/dev/null
 echo "train rc=$rc"; tail -c 2000 "$OUT/train_$NAME.log"
-tar czf "$OUT/$NAME.tar.gz" --exclude tensorboard -C /tmp/runs "$NAME"
-cp "/tmp/runs/$NAME/metrics.jsonl" "$OUT/metrics_$NAME.jsonl"
+pack
 cp "/tmp/runs/$NAME/policy.npz" "$OUT/policy_$NAME.npz" 2>/dev/null
 ls -la "$OUT"
