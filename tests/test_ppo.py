@@ -100,3 +100,29 @@ def test_tiny_training_improves_return():
         rewards.append(float(metrics["train/reward_per_step"]))
     assert np.mean(rewards[-5:]) > 0.5 * np.mean(rewards[:5]), rewards  # rewards are negative
     assert int(ts.iteration) == 40
+
+
+@pytest.mark.parametrize("dynsyn", [False, True])
+def test_initial_policy_excitation_and_noise(dynsyn):
+    """`init_excitation` and `init_log_std` set the untrained policy's mean excitation and its
+    exploration noise, through the DynSyn map as without it."""
+    from mjxfoot.envs.imitation import excitation
+    from mjxfoot.rl.dynsyn import ActionMap, DynSynConfig, Grouping
+
+    nu = 3
+    amap = None
+    if dynsyn:
+        grouping = Grouping(np.array([0, 1, 0]), np.array([0, 1]), ("m0", "m1", "m2"), "toy", 0.0)
+        amap = ActionMap.dynsyn(grouping, DynSynConfig(max_weight=0.5, ramp_steps=1))
+    cfg = PPOConfig.tiny(init_excitation=0.1, init_log_std=-1.5)
+    ppo = PPO(cfg, obs_size=4, action_size=nu, action_map=amap)
+    ts = ppo.init(jax.random.PRNGKey(0))
+    obs = jax.random.normal(jax.random.PRNGKey(1), (64, 4))
+    action = ppo.policy(ts.replace(iteration=jnp.asarray(5)), obs, None, deterministic=True)
+    # the mean over states (the output layer starts small, not zero); amplitude 0.5 by now
+    np.testing.assert_allclose(excitation(action).mean(0), 0.1, atol=0.01)
+    _, log_std = ppo.actor.apply(ts.actor, obs)
+    np.testing.assert_allclose(log_std, -1.5)
+    default = PPO(PPOConfig.tiny(), obs_size=4, action_size=nu, action_map=amap)
+    action = default.policy(default.init(jax.random.PRNGKey(0)), obs, None, deterministic=True)
+    np.testing.assert_allclose(excitation(action).mean(0), 0.5, atol=0.01)

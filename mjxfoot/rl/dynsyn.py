@@ -241,6 +241,12 @@ class ActionMap:
     def latent_size(self, nu: int) -> int:
         return nu if self.group_of is None else self.groups + nu
 
+    def latent_for(self, excitation: float, nu: int) -> list[float]:
+        """The latent whose action gives every muscle `excitation` (at any amplitude: the weight
+        logits are zero)."""
+        a = 2.0 * float(excitation) - 1.0
+        return [a] * nu if self.group_of is None else [a] * self.groups + [0.0] * nu
+
     def amplitude(self, env_steps) -> jnp.ndarray:
         """Weight amplitude A at a number of env control steps (an array: no recompilation)."""
         frac = jnp.clip((jnp.asarray(env_steps, jnp.float32) - self.ramp_start) / self.ramp,

@@ -12,25 +12,30 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     final_scale: float = 1.0
+    final_bias: Sequence[float] | None = None
+    """The output layer's initial bias (None: zeros)."""
 
     @nn.compact
     def __call__(self, x):
         for h in self.hidden:
             x = nn.swish(nn.Dense(h)(x))
+        bias = nn.initializers.zeros if self.final_bias is None else (
+            lambda key, shape, dtype=jnp.float32: jnp.asarray(self.final_bias, dtype))
         return nn.Dense(self.out, kernel_init=nn.initializers.variance_scaling(
-            self.final_scale, "fan_in", "truncated_normal"))(x)
+            self.final_scale, "fan_in", "truncated_normal"), bias_init=bias)(x)
 
 
 class GaussianActor(nn.Module):
-    """Mean from an MLP, state-independent log standard deviation."""
+    """Mean from an MLP (initially near `init_mean`), state-independent log standard deviation."""
 
     hidden: Sequence[int]
     actions: int
     init_log_std: float = -0.5
+    init_mean: Sequence[float] | None = None
 
     @nn.compact
     def __call__(self, obs):
-        mean = MLP(self.hidden, self.actions, final_scale=0.01)(obs)
+        mean = MLP(self.hidden, self.actions, final_scale=0.01, final_bias=self.init_mean)(obs)
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std),
                              (self.actions,))
         return mean, jnp.broadcast_to(log_std, mean.shape)

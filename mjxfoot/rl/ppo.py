@@ -41,6 +41,11 @@ class PPOConfig:
     """Multiplies rewards in GAE (the paper's reward reaches ~156 per step)."""
     actor_hidden: tuple[int, ...] = (512, 256, 256)
     critic_hidden: tuple[int, ...] = (512, 256, 256)
+    init_log_std: float = -0.5
+    """The actor's initial log standard deviation (in the latent: group actions in [-1, 1], so
+    -0.5 is +-0.3 of excitation per group)."""
+    init_excitation: float = 0.5
+    """Every muscle's excitation under the initial policy's mean action (0.5: a zero latent)."""
 
     @classmethod
     def tiny(cls, **kw) -> PPOConfig:
@@ -97,7 +102,9 @@ class PPO:
         self.obs_size, self.action_size = obs_size, action_size
         self.action_map = action_map or ActionMap.identity()
         self.latent_size = self.action_map.latent_size(action_size)
-        self.actor = GaussianActor(config.actor_hidden, self.latent_size)
+        init_mean = self.action_map.latent_for(config.init_excitation, action_size)
+        self.actor = GaussianActor(config.actor_hidden, self.latent_size, config.init_log_std,
+                                   None if config.init_excitation == 0.5 else tuple(init_mean))
         self.critic = MLP(config.critic_hidden, 1)
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
                                      optax.adam(config.learning_rate))
