@@ -45,14 +45,14 @@ fi
 if [ "${WARM_S:-0}" -gt 0 ]; then  # the same programs again in new processes: warm-cache compile
   if [[ "${WARM_PARTS:-env,train}" == *env* ]]; then
     timeout -s ABRT -k 10 "$WARM_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" \
-      --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env_warm.json" \
+      --impl "${ENV_IMPL:-${IMPL:-jax}}" --variants "${ENV_VARIANTS:-rigid,flex}" --steps 20 --out "$OUT/bench_env_warm.json" \
       > "$OUT/bench_env_warm.log" 2>&1
     echo "env warm rc=$?"
   fi
   if [[ "${WARM_PARTS:-env,train}" == *train* ]]; then
     t0=$(date +%s.%N)  # the whole process: imports, model build, reset, compile (cached), run
     timeout -s ABRT -k 10 "$WARM_S" python3 -m mjxfoot.cli bench --train --worlds "${TRAIN_WORLDS:-4096}" \
-      --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" \
+      --impl "${IMPL:-jax}" --learners "${TRAIN_LEARNERS:-ppo,sac}" --variants "${TRAIN_VARIANTS:-rigid,flex}" \
       --steps 3 --out "$OUT/bench_train_warm.json" > "$OUT/bench_train_warm.log" 2>&1
     rc=$?; echo "train warm rc=$rc process_s=$(python3 -c "import time; print(round(time.time() - $t0, 1))")"
     tail -c 600 "$OUT/bench_train_warm.log"
