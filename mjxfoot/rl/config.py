@@ -10,6 +10,10 @@ from mjxfoot.rl.ppo import PPOConfig
 from mjxfoot.rl.sac import SACConfig
 
 LEARNERS = ("ppo", "sac")
+MUSCLE_PPO_INIT = {"init_excitation": 0.1, "init_log_std": -1.0}
+"""PPO's initial policy for the muscle model: excitation 0.1 with less noise. An untrained model
+stands about 50 % longer than at 0.5 (the zero latent), and PPO's episodes stayed 20-30 % longer
+over a 41k-step CPU run, two seeds (docs/training_log.md, 2026-12-16)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -17,7 +21,7 @@ class TrainConfig:
     env: EnvConfig = EnvConfig()
     learner: str = "ppo"
     """'ppo' or 'sac' (the paper's)."""
-    ppo: PPOConfig = PPOConfig()
+    ppo: PPOConfig = PPOConfig(**MUSCLE_PPO_INIT)
     sac: SACConfig = SACConfig()
     dynsyn: DynSynConfig = DynSynConfig()
     total_steps: int = 100_000_000
@@ -39,8 +43,9 @@ class TrainConfig:
     @classmethod
     def tiny(cls, **kw) -> TrainConfig:
         """Minutes on a 2-core CPU: what tests and laptops run."""
-        base = {"env": EnvConfig.tiny(), "ppo": PPOConfig.tiny(), "sac": SACConfig.tiny(),
-                "dynsyn": DynSynConfig(ramp_steps=2_000), "total_steps": 16 * 16 * 8,
+        base = {"env": EnvConfig.tiny(), "ppo": PPOConfig.tiny(**MUSCLE_PPO_INIT),
+                "sac": SACConfig.tiny(), "dynsyn": DynSynConfig(ramp_steps=2_000),
+                "total_steps": 16 * 16 * 8,
                 "checkpoint_every_s": 60.0, "keep_replay": True, "eval_every": 0,
                 "eval_worlds": 4}
         return cls(**{**base, **kw})
