@@ -53,10 +53,12 @@ pack() {
     { rm -rf "$OUT/$NAME"; mv "$OUT/.new_$NAME" "$OUT/$NAME"; }
   cp "/tmp/runs/$NAME/metrics.jsonl" "$OUT/metrics_$NAME.jsonl" 2>/dev/null
 }
-# re-pack whenever the newest checkpoint changes
+# re-pack whenever the newest checkpoint changes, until told to stop (it finishes a pack first)
+stop=/tmp/packer_stop_$$
 packer() {
   local seen="" now
-  while sleep 10; do
+  while [ ! -f "$stop" ]; do
+    sleep 5
     now=$(ls "/tmp/runs/$NAME/checkpoints" 2>/dev/null | grep -x "[0-9]*" | sort -n | tail -1)
     [ -n "$now" ] && [ "$now" != "$seen" ] && sleep 5 && pack && seen=$now
   done
@@ -82,7 +84,7 @@ if [ $rc -eq 124 ] && [ -d "/tmp/runs/$NAME" ]; then
   export MJXFOOT_JAX_CACHE=/tmp/jaxcache-fresh-$$; echo "retry on a fresh cache"
   train; rc=$?
 fi
-kill $packer_pid 2>/dev/null
+touch "$stop"; wait $packer_pid; rm -f "$stop"
 echo "train rc=$rc"; tail -c 2000 "$OUT/train_$NAME.log"
 pack
 cp "/tmp/runs/$NAME/policy.npz" "$OUT/policy_$NAME.npz" 2>/dev/null
