@@ -102,9 +102,9 @@ class PPO:
         self.obs_size, self.action_size = obs_size, action_size
         self.action_map = action_map or ActionMap.identity()
         self.latent_size = self.action_map.latent_size(action_size)
-        init_mean = self.action_map.latent_for(config.init_excitation, action_size)
+        init_mean = tuple(self.action_map.latent_for(config.init_excitation, action_size))
         self.actor = GaussianActor(config.actor_hidden, self.latent_size, config.init_log_std,
-                                   None if config.init_excitation == 0.5 else tuple(init_mean))
+                                   init_mean)
         self.critic = MLP(config.critic_hidden, 1)
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
                                      optax.adam(config.learning_rate))
