@@ -126,3 +126,39 @@ def test_initial_policy_excitation_and_noise(dynsyn):
     default = PPO(PPOConfig.tiny(), obs_size=4, action_size=nu, action_map=amap)
     action = default.policy(default.init(jax.random.PRNGKey(0)), obs, None, deterministic=True)
     np.testing.assert_allclose(excitation(action).mean(0), 0.5, atol=0.01)
+
+
+def test_adaptive_learning_rate_by_hand():
+    """The rsl_rl schedule: / 1.5 above 2x the target KL, x 1.5 under half of it, bounded."""
+    from mjxfoot.rl.ppo import LR_BOUNDS, adapt_lr_scale
+
+    lr, kl = 1e-3, 0.01
+    step = [float(adapt_lr_scale(jnp.float32(1.0), jnp.float32(k), kl, lr))
+            for k in (0.03, 0.015, 0.004)]
+    np.testing.assert_allclose(step, [1 / 1.5, 1.0, 1.5], rtol=1e-6)
+    assert float(adapt_lr_scale(jnp.float32(9.0), jnp.float32(0.0), kl, lr)) == pytest.approx(
+        LR_BOUNDS[1] / lr)
+    assert float(adapt_lr_scale(jnp.float32(0.011), jnp.float32(1.0), kl, lr)) == pytest.approx(
+        LR_BOUNDS[0] / lr)
+    assert float(adapt_lr_scale(jnp.float32(2.0), jnp.float32(1.0), 0.0, lr)) == 2.0  # off
+
+
+def test_adaptive_learning_rate_follows_the_kl():
+    """A rate far too high for the target KL is brought down within one iteration's minibatch
+    steps, a rate far too low is raised, and the measured KL moves towards the target."""
+    reset, step = _point_env(16)
+    out = {}
+    for lr in (1e-2, 1e-5):
+        cfg = PPOConfig.tiny(learning_rate=lr, desired_kl=0.01)
+        ppo = PPO(cfg, obs_size=2, action_size=2)
+        ts, env_state = ppo.init(jax.random.PRNGKey(1)), reset(jax.random.PRNGKey(2))
+        iteration = ppo.make_iteration(step)
+        for _ in range(3):
+            ts, env_state, m = iteration(ts, env_state)
+        out[lr] = float(m["train/learning_rate"]), float(ts.lr_scale)
+    assert out[1e-2][1] < 0.5 and out[1e-2][0] < 5e-3, out
+    assert out[1e-5][1] > 2.0 and out[1e-5][0] > 2e-5, out
+    fixed = PPO(PPOConfig.tiny(learning_rate=1e-2), obs_size=2, action_size=2)
+    ts = fixed.init(jax.random.PRNGKey(1))
+    ts, _, m = fixed.make_iteration(step)(ts, reset(jax.random.PRNGKey(2)))
+    assert float(ts.lr_scale) == 1.0 and float(m["train/learning_rate"]) == pytest.approx(1e-2)

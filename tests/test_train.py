@@ -24,7 +24,9 @@ from mjxfoot.rl.sac import SACConfig
 # backend's step takes minutes, and it is what the paper preset trains with on a GPU. The JAX
 # backend's training is tested in test_sweep.py and test_sharding.py.
 IMPL = "warp" if warp_installed() else "jax"
-PPO_TINY = PPOConfig.tiny(worlds=4, unroll=4, epochs=1, minibatches=2)
+# an adaptive learning rate whose target KL every step passes: the rate moves each minibatch, so
+# resuming and warm-starting must carry it
+PPO_TINY = PPOConfig.tiny(worlds=4, unroll=4, epochs=1, minibatches=2, desired_kl=1e-6)
 SAC_TINY = SACConfig.tiny(worlds=4, unroll=2, batch_size=16, learning_starts=16,
                           buffer_size=256)
 
@@ -124,6 +126,8 @@ def test_warm_start_carries_networks_and_schedule(ppo_runs, model_dir):
     assert _same(stage2.ts.actor, whole.ts.actor) and _same(stage2.ts.critic, whole.ts.critic)
     assert _same(stage2.ts.norm, whole.ts.norm)
     assert int(stage2.ts.iteration) == 0
+    assert float(whole.ts.lr_scale) < 0.5  # adapted (4 steps of / 1.5) and carried over
+    assert float(stage2.ts.lr_scale) == float(whole.ts.lr_scale)
     # DynSyn weights stay as open as stage 1 left them
     assert float(stage2.learner.amplitude(stage2.ts)) == pytest.approx(
         float(whole.learner.amplitude(whole.ts)))

@@ -207,7 +207,8 @@ def _restore(run: Run, saved: dict) -> None:
 
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
-    """Stage 2: networks and normalizer from stage 1; fresh optimizer, counters and buffer."""
+    """Stage 2: networks and normalizer (and PPO's adapted learning rate) from stage 1; fresh
+    optimizer, counters and buffer."""
     ours = run.meta()
     for key in ("learner", "obs_size", "latent_size"):
         if init_meta.get(key) != ours[key]:
@@ -222,6 +223,8 @@ def _warm_start(run: Run, init_from: Path, init_meta: dict):
         keep = {"norm": norm, "actor": _like(ts.actor, raw["actor"])}
         if run.learner.name == "ppo":
             keep["critic"] = _like(ts.critic, raw["critic"])
+            if "lr_scale" in raw:  # the adapted rate: stage 2 starts with stage 1's step size
+                keep["lr_scale"] = jnp.asarray(raw["lr_scale"], jnp.float32).reshape(())
         else:
             keep.update(q=_like(ts.q, raw["q"]), q_target=_like(ts.q_target, raw["q_target"]),
                         log_alpha=jnp.asarray(raw["log_alpha"]))

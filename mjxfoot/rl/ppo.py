@@ -46,6 +46,12 @@ class PPOConfig:
     -0.5 is +-0.3 of excitation per group)."""
     init_excitation: float = 0.5
     """Every muscle's excitation under the initial policy's mean action (0.5: a zero latent)."""
+    desired_kl: float = 0.0
+    """Adaptive learning rate (0: fixed). Before each minibatch step the learning rate is divided
+    by 1.5 when the policy's KL from the rollout's passed 2x this, multiplied by 1.5 when under
+    half of it, within `LR_BOUNDS` (the schedule of legged_gym/rsl_rl): a 100-muscle Gaussian's
+    log-ratio sums over every latent dimension, so a fixed rate kept PPO's clip fraction at
+    0.4-0.5 (docs/training_log.md)."""
 
     @classmethod
     def tiny(cls, **kw) -> PPOConfig:
@@ -62,6 +68,8 @@ class TrainState:
     norm: RunningNorm
     key: jax.Array
     iteration: jnp.ndarray
+    lr_scale: jnp.ndarray
+    """The adaptive learning rate over the configured (or swept) one; 1 when `desired_kl` is 0."""
     hparams: dict = struct.field(default_factory=dict)
     """Scalar hyperparameters held as arrays (a sweep vmaps over them); absent: the config's."""
 
@@ -90,6 +98,18 @@ def scale_updates(updates, ts, base_lr: float):
     return jax.tree.map(lambda u: u * (ts.hparams["learning_rate"] / base_lr), updates)
 
 
+LR_BOUNDS = (1e-5, 1e-2)
+
+
+def adapt_lr_scale(lr_scale, kl, desired_kl: float, lr):
+    """The next learning-rate factor from the measured KL (`PPOConfig.desired_kl`); `lr` is the
+    rate the factor multiplies, so the product stays within `LR_BOUNDS`."""
+    if desired_kl <= 0:
+        return lr_scale
+    factor = jnp.where(kl > 2 * desired_kl, 1 / 1.5, jnp.where(kl < desired_kl / 2, 1.5, 1.0))
+    return jnp.clip(lr_scale * factor, LR_BOUNDS[0] / lr, LR_BOUNDS[1] / lr)
+
+
 class PPO:
     name = "ppo"
     SWEEPABLE = ("learning_rate", "entropy_coef", "clip", "value_coef", "gamma", "lam",
@@ -115,7 +135,7 @@ class PPO:
         actor, critic = self.actor.init(ka, dummy), self.critic.init(kc, dummy)
         opt_state = self.optimizer.init((actor, critic))
         return TrainState(actor, critic, opt_state, RunningNorm.create(self.obs_size), key,
-                          jnp.zeros((), jnp.int32))
+                          jnp.zeros((), jnp.int32), jnp.ones((), jnp.float32))
 
     @property
     def steps_per_iteration(self) -> int:
@@ -164,7 +184,8 @@ class PPO:
         norm, clip = ts.norm, self.hp(ts, "clip")
         actor, critic = params
         mean, log_std = self.actor.apply(actor, norm(batch.obs))
-        ratio = jnp.exp(gaussian_log_prob(batch.action, mean, log_std) - batch.log_prob)
+        log_ratio = gaussian_log_prob(batch.action, mean, log_std) - batch.log_prob
+        ratio = jnp.exp(log_ratio)
         adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - clip, 1 + clip) * adv)
         value = self.critic.apply(critic, norm(batch.obs))[..., 0]
@@ -174,7 +195,9 @@ class PPO:
                  - self.hp(ts, "entropy_coef") * entropy)
         return total, {"train/policy_loss": -jnp.mean(surrogate), "train/value_loss": value_loss,
                        "train/entropy": entropy,
-                       "train/clip_fraction": jnp.mean(jnp.abs(ratio - 1) > clip)}
+                       "train/clip_fraction": jnp.mean(jnp.abs(ratio - 1) > clip),
+                       # KL(rollout policy || current), the low-variance estimator from log-ratios
+                       "train/approx_kl": jnp.mean(ratio - 1 - log_ratio)}
 
     def advantages(self, ts: TrainState, traj: Transition):
         values = self.critic.apply(ts.critic, ts.norm(traj.obs))[..., 0]
@@ -190,22 +213,27 @@ class PPO:
         n = flat[1].shape[0]
         grad_fn = jax.value_and_grad(self.loss, has_aux=True)
 
+        lr = self.hp(ts, "learning_rate")
+
         def minibatch(carry, idx):
-            params, opt_state = carry
+            params, opt_state, lr_scale = carry
             batch, adv, tgt = jax.tree.map(lambda x: x[idx], flat)
             (_, metrics), grads = grad_fn(params, ts, batch, adv, tgt)
+            lr_scale = adapt_lr_scale(lr_scale, metrics["train/approx_kl"], cfg.desired_kl, lr)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
-            updates = scale_updates(updates, ts, cfg.learning_rate)
-            return (optax.apply_updates(params, updates), opt_state), metrics
+            updates = jax.tree.map(lambda u: u * lr_scale, scale_updates(updates, ts,
+                                                                         cfg.learning_rate))
+            metrics = {**metrics, "train/learning_rate": lr * lr_scale}
+            return (optax.apply_updates(params, updates), opt_state, lr_scale), metrics
 
         def epoch(carry, k):
             perm = jax.random.permutation(k, n).reshape(cfg.minibatches, -1)
             return jax.lax.scan(minibatch, carry, perm)
 
         keys = jax.random.split(key, cfg.epochs)
-        (params, opt_state), metrics = jax.lax.scan(epoch, ((ts.actor, ts.critic), ts.opt_state),
-                                                    keys)
-        ts = ts.replace(actor=params[0], critic=params[1], opt_state=opt_state)
+        carry = ((ts.actor, ts.critic), ts.opt_state, ts.lr_scale)
+        (params, opt_state, lr_scale), metrics = jax.lax.scan(epoch, carry, keys)
+        ts = ts.replace(actor=params[0], critic=params[1], opt_state=opt_state, lr_scale=lr_scale)
         return ts, jax.tree.map(jnp.mean, metrics)
 
     def make_iteration(self, env_step):
