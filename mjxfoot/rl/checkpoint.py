@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 from mjxfoot.errors import MjxfootError
@@ -88,14 +89,21 @@ class Checkpointer:
                 out["meta"])
 
     def raw_learner(self, step: int | None = None) -> dict:
-        """The learner state as saved (nested dicts of arrays), for warm starts across configs."""
+        """The learner state as saved (nested dicts of NumPy arrays), for warm starts across
+        configs. As NumPy, not as device arrays: a checkpoint keeps its arrays' shardings, and
+        orbax refuses to lay them out on another device topology without a target tree (a GPU
+        stage 1 warm-starting a CPU stage 2), which a warm start across configs has not got."""
         step = self._step(step)
+        path = self.directory / str(step) / "state"
         try:
-            out = self.manager.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore()))
+            reader = ocp.PyTreeCheckpointer()
+            tree = reader.metadata(path)
+            tree = getattr(tree, "item_metadata", tree)  # orbax 0.12 wraps it in StepMetadata
+            as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
+            out = reader.restore(path, restore_args=as_numpy)
         except Exception as e:
             raise CheckpointError(f"{self.directory}/{step}: unreadable checkpoint ({e})") from e
-        return out["state"]["learner"]
+        return out["learner"]
 
     def _step(self, step: int | None) -> int:
         step = self.latest_step() if step is None else step
