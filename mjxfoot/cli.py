@@ -18,6 +18,12 @@ def _write(result: dict, out: str | None) -> None:
     print(json.dumps(result, indent=2))
 
 
+def _action_argument(s) -> None:
+    s.add_argument("--action", choices=("expected", "mean-latent"), default=None,
+                   help="the deterministic action: the expected excitation under the policy's "
+                   "noise (the default) or the mean latent's (docs/training.md)")
+
+
 def cmd_foot_mesh(args) -> dict:
     from mjxfoot.model import foot_mesh as fm
 
@@ -260,7 +266,8 @@ def cmd_eval(args) -> dict:
     setup_jax()
     policy = NumpyPolicy.load(args.policy)
     return {"policy": str(args.policy), **evaluate_policy(policy, args.variant, args.worlds,
-                                                          args.steps, args.seed, args.model_dir)}
+                                                          args.steps, args.seed, args.model_dir,
+                                                          args.action)}
 
 
 def cmd_policy_clip(args) -> dict:
@@ -301,7 +308,7 @@ def cmd_play(args) -> dict:
 
     policy = NumpyPolicy.load(args.policy)
     return {"policy": str(args.policy), **play(policy, args.variant, args.episodes, args.steps,
-                                               args.seed, args.model_dir)}
+                                               args.seed, args.model_dir, args.action)}
 
 
 def cmd_render(args) -> dict:
@@ -346,8 +353,9 @@ def cmd_export(args) -> dict:
     from mjxfoot.policy import NumpyPolicy
 
     policy = NumpyPolicy.load(args.policy)
-    path = to_onnx(policy, args.onnx)
-    return {"policy": str(args.policy), "onnx": str(path), "obs_size": policy.obs_size,
+    path = to_onnx(policy, args.onnx, args.action)
+    return {"policy": str(args.policy), "onnx": str(path),
+            "action": args.action or policy.default_action, "obs_size": policy.obs_size,
             "bytes": path.stat().st_size}
 
 
@@ -469,6 +477,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--worlds", type=int, default=64)
     s.add_argument("--steps", type=int, default=None, help="default: the episode length")
     s.add_argument("--seed", type=int, default=0)
+    _action_argument(s)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
     s = sub.add_parser("policy-clip", help="a reference clip from a policy's own rollout "
@@ -496,6 +505,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--episodes", type=int, default=4)
     s.add_argument("--steps", type=int, default=None, help="default: the episode length")
     s.add_argument("--seed", type=int, default=0)
+    _action_argument(s)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_play)
     s = sub.add_parser("render", help="a video (.mp4/.gif) or filmstrip (.png) of a policy or "
@@ -529,6 +539,7 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("export", help="a policy export (policy.npz) as ONNX")
     s.add_argument("--policy", required=True, help="policy.npz or a run folder")
     s.add_argument("--onnx", required=True, help="the .onnx file to write")
+    _action_argument(s)
     s.set_defaults(fn=cmd_export)
     s = sub.add_parser("analyze", help="gait analysis of a policy: GRF, contact maps, strain, "
                        "ZMP, energy; report rigid vs flex")

@@ -9,6 +9,7 @@ the metrics of `mjxfoot eval`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import mujoco
@@ -47,7 +48,10 @@ class CEnv(ImitationEnv):
 
 
 def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | None = None,
-         seed: int = 0, model_dir=None) -> dict:
+         seed: int = 0, model_dir=None, action: str | None = None) -> dict:
+    """The policy export in MuJoCo C; `action`: mjxfoot.policy.ACTIONS (None: its default)."""
+    action = policy.check_action(action)
+    act = functools.partial(policy, action=action)
     env = policy_env(CEnv, policy, variant, model_dir, mjx_model=False)
     m, d = env.built.model, mujoco.MjData(env.built.model)
     steps = steps or env.config.episode_steps
@@ -55,11 +59,11 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
     names = tracked_joint_names(env)
     rows, t_start = [], time.perf_counter()
     for _ in range(episodes):
-        rows.append(_episode(env, policy, m, d, float(rng.uniform(0, env.ref.period)), steps))
+        rows.append(_episode(env, act, m, d, float(rng.uniform(0, env.ref.period)), steps))
     length = np.array([r["length"] for r in rows])
     sq = np.sum([r["sq"] for r in rows], axis=0) / max(length.sum(), 1)
     per_joint = np.rad2deg(np.sqrt(sq))
-    return {"variant": variant, "episodes": episodes, "steps": steps,
+    return {"variant": variant, "episodes": episodes, "steps": steps, "action": action,
             "eval/episode_return": float(np.mean([r["ret"] for r in rows])),
             "eval/episode_length": float(length.mean()),
             "eval/fall_rate": float(np.mean([r["fell"] for r in rows])),

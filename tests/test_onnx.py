@@ -19,6 +19,10 @@ def _policy(kind: str, dynsyn: bool, rng) -> NumpyPolicy:
               "group_of": (rng.integers(0, groups, nu) if dynsyn else np.zeros(0)).astype(
                   np.int32),
               "groups": np.array(groups if dynsyn else 0), "amplitude": np.array(0.3, np.float32)}
+    if kind == "squashed":
+        arrays["log_std_bounds"] = np.array([-5.0, 2.0], np.float32)
+    else:
+        arrays["log_std"] = rng.uniform(-1.5, -0.5, out).astype(np.float32)
     sizes = [n, hidden, hidden, out]
     for i in range(3):
         arrays[f"kernel_{i}"] = (rng.normal(size=sizes[i:i + 2]) / np.sqrt(sizes[i])).astype(
@@ -34,12 +38,14 @@ def test_onnx_matches_numpy(tmp_path, kind, dynsyn):
 
     rng = np.random.default_rng(0)
     policy = _policy(kind, dynsyn, rng)
-    path = to_onnx(policy, tmp_path / "policy.onnx")
-    session = ort.InferenceSession(str(path))
-    assert json.loads(session.get_modelmeta().custom_metadata_map["mjxfoot_meta"]) == {
-        "source": "test"}
-    for batch in (1, 64):  # the batch dimension is free
-        obs = (3.0 * rng.normal(size=(batch, policy.obs_size))).astype(np.float32)
-        action = session.run(None, {"obs": obs})[0]
-        assert action.shape == (batch, 12)
-        assert np.max(np.abs(action - policy(obs))) < 1e-5
+    for act in ("expected", "mean-latent"):
+        path = to_onnx(policy, tmp_path / f"{act}.onnx", act)
+        session = ort.InferenceSession(str(path))
+        props = session.get_modelmeta().custom_metadata_map
+        assert json.loads(props["mjxfoot_meta"]) == {"source": "test"}
+        assert props["mjxfoot_action"] == act
+        for batch in (1, 64):  # the batch dimension is free
+            obs = (3.0 * rng.normal(size=(batch, policy.obs_size))).astype(np.float32)
+            action = session.run(None, {"obs": obs})[0]
+            assert action.shape == (batch, 12)
+            assert np.max(np.abs(action - policy(obs, action=act))) < 1e-5

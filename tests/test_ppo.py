@@ -118,13 +118,18 @@ def test_initial_policy_excitation_and_noise(dynsyn):
     ppo = PPO(cfg, obs_size=4, action_size=nu, action_map=amap)
     ts = ppo.init(jax.random.PRNGKey(0))
     obs = jax.random.normal(jax.random.PRNGKey(1), (64, 4))
-    action = ppo.policy(ts.replace(iteration=jnp.asarray(5)), obs, None, deterministic=True)
+    later = ts.replace(iteration=jnp.asarray(5))
+    action = ppo.policy(later, obs, None, deterministic=True, action="mean-latent")
     # the mean over states (the output layer starts small, not zero); amplitude 0.5 by now
     np.testing.assert_allclose(excitation(action).mean(0), 0.1, atol=0.01)
+    # the expected action is a little above it: the noise is clipped at excitation 0 only below
+    expected = excitation(ppo.policy(later, obs, None, deterministic=True)).mean(0)
+    assert np.all(expected > 0.1) and np.all(expected < 0.12)
     _, log_std = ppo.actor.apply(ts.actor, obs)
     np.testing.assert_allclose(log_std, -1.5)
     default = PPO(PPOConfig.tiny(), obs_size=4, action_size=nu, action_map=amap)
-    action = default.policy(default.init(jax.random.PRNGKey(0)), obs, None, deterministic=True)
+    action = default.policy(default.init(jax.random.PRNGKey(0)), obs, None, deterministic=True,
+                            action="mean-latent")
     np.testing.assert_allclose(excitation(action).mean(0), 0.5, atol=0.01)
 
 

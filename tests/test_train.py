@@ -91,12 +91,16 @@ def test_policy_export_matches_the_jax_policy(ppo_runs):
     obs = np.random.default_rng(0).normal(0, 2, (8, whole.env.obs_size)).astype(np.float32)
     ts = whole.ts.replace(norm=whole.ts.norm)  # the exported normalizer is the state's
     jax_action = whole.learner.policy(ts, obs, None, deterministic=True)
+    assert policy.default_action == "expected"
     assert np.max(np.abs(policy(obs) - np.asarray(jax_action))) < 1e-5
+    jax_action = whole.learner.policy(ts, obs, None, deterministic=True, action="mean-latent")
+    assert np.max(np.abs(policy(obs, action="mean-latent") - np.asarray(jax_action))) < 1e-5
     assert policy.group_of is not None and policy.groups == 20
     ort = pytest.importorskip("onnxruntime")
     assert cli.main(["export", "--policy", str(tmp / "whole"), "--onnx",
                      str(tmp / "policy.onnx")]) == 0
     onnx_action = ort.InferenceSession(str(tmp / "policy.onnx")).run(None, {"obs": obs})[0]
+    jax_action = whole.learner.policy(ts, obs, None, deterministic=True)  # the expected action
     assert np.max(np.abs(onnx_action - np.asarray(jax_action))) < 1e-5
 
 

@@ -59,22 +59,25 @@ def tracked_joint_names(env) -> list[str]:
 
 
 def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
-                    steps: int | None = None, seed: int = 0, model_dir=None) -> dict:
+                    steps: int | None = None, seed: int = 0, model_dir=None,
+                    action: str | None = None) -> dict:
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
-    its own config (`variant` overrides the model)."""
+    its own config (`variant` overrides the model); `action`: mjxfoot.policy.ACTIONS."""
     import time
 
     from mjxfoot.envs.imitation import ImitationEnv
 
     env = policy_env(ImitationEnv, policy, variant, model_dir)
     env_cfg = env.config
-    run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp), worlds, steps)
+    action = policy.check_action(action)
+    run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp, action=action), worlds,
+                         steps)
     from mjxfoot.rl.loop import compile_fn  # here: the loop imports this module
 
     compiled, compile_s = compile_fn(run, None, jax.random.PRNGKey(seed))
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
-    return {"variant": env_cfg.variant, "worlds": worlds,
+    return {"variant": env_cfg.variant, "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
             "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),

@@ -29,6 +29,11 @@ def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
               "group_of": np.asarray([] if amap.group_of is None else amap.group_of, np.int32),
               "groups": np.array(amap.groups),
               "amplitude": np.array(float(learner.amplitude(ts)), np.float32)}
+    if learner.name == "sac":  # its std is the actor's second half, squashed into these bounds
+        arrays["log_std_bounds"] = np.array([learner.actor.min_log_std,
+                                             learner.actor.max_log_std], np.float32)
+    else:
+        arrays["log_std"] = np.asarray(ts.actor["params"]["log_std"], np.float32)
     for i, (k, b) in enumerate(layers):
         arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = k.astype(np.float32), b.astype(np.float32)
     path = Path(path)

@@ -156,13 +156,15 @@ class PPO:
         latent = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
         return latent, gaussian_log_prob(latent, mean, log_std)
 
-    def policy(self, ts: TrainState, obs, key, deterministic: bool = False):
-        """Env action in [-1, 1] (through the action map)."""
-        if deterministic:
-            latent = self.actor.apply(ts.actor, ts.norm(obs))[0]
-        else:
-            latent = self.sample(ts, obs, key)[0]
-        return self.action_map(latent, self.amplitude(ts))
+    def policy(self, ts: TrainState, obs, key, deterministic: bool = False,
+               action: str = "expected"):
+        """Env action in [-1, 1] (through the action map). Deterministic: the expected action
+        under the policy's noise, or the mean latent's (`mjxfoot.policy.ACTIONS`)."""
+        if not deterministic:
+            return self.action_map(self.sample(ts, obs, key)[0], self.amplitude(ts))
+        mean, log_std = self.actor.apply(ts.actor, ts.norm(obs))
+        return self.action_map.deterministic(mean, jnp.exp(log_std), self.amplitude(ts),
+                                             action, squashed=False)
 
     def rollout(self, ts: TrainState, env_state, env_step, key):
         """`unroll` steps of all worlds: (final env state, Transition [T, B, ...])."""

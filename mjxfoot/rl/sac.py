@@ -128,13 +128,16 @@ class SAC:
         u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
         return jnp.tanh(u), squashed_log_prob(u, mean, log_std)
 
-    def policy(self, ts: SACState, obs, key, deterministic: bool = False):
-        """Env action in [-1, 1] (through the action map)."""
-        if deterministic:
-            latent = jnp.tanh(self.actor.apply(ts.actor, ts.norm(obs))[0])
-        else:
-            latent = self.sample(ts.actor, ts.norm, obs, key)[0]
-        return self.action_map(latent, self.amplitude(ts))
+    def policy(self, ts: SACState, obs, key, deterministic: bool = False,
+               action: str = "expected"):
+        """Env action in [-1, 1] (through the action map). Deterministic: the expected action
+        under the policy's noise, or the mean latent's (`mjxfoot.policy.ACTIONS`)."""
+        if not deterministic:
+            return self.action_map(self.sample(ts.actor, ts.norm, obs, key)[0],
+                                   self.amplitude(ts))
+        mean, log_std = self.actor.apply(ts.actor, ts.norm(obs))
+        return self.action_map.deterministic(mean, jnp.exp(log_std), self.amplitude(ts),
+                                             action, squashed=True)
 
     def _q(self, q_params, obs, action):
         return jnp.stack([self.critic.apply(p, obs, action) for p in q_params])
