@@ -1,5 +1,8 @@
 """The imitation environment on the CPU: compiled once per module, tiny settings."""
 
+import copy
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,6 +44,18 @@ def test_reference_state_scores_max_tracking(env, fns):
     assert float(terms["joint_pos"]) == pytest.approx(1.0, abs=1e-5)
     assert float(terms["joint_vel"]) == pytest.approx(1.0, abs=1e-4)
     assert not bool(fallen) and float(terms["healthy"]) == 1.0
+
+
+def test_root_lag_ends_an_episode_only_when_asked(env, fns):
+    """Standing still while the reference walks on: a fall with `max_root_lag`, else not."""
+    state = fns["reset"](jax.random.PRNGKey(3))
+    forward = env.skel_q[env.forward]
+    behind = state.data.replace(qpos=state.data.qpos.at[forward].add(-0.6))
+    lagging = copy.copy(env)
+    lagging.config = dataclasses.replace(env.config, max_root_lag=0.5)
+    assert not bool(jax.jit(env._terms)(behind, state.info)[1])  # off by default
+    assert bool(jax.jit(lagging._terms)(behind, state.info)[1])
+    assert not bool(jax.jit(lagging._terms)(state.data, state.info)[1])  # on the reference
 
 
 def test_same_key_same_rollout_and_finite(env, fns):

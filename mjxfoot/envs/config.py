@@ -49,6 +49,9 @@ class EnvConfig:
     """Fall: pelvis up-axis more than this from vertical, rad."""
     max_tracking_rms: float = 0.6
     """Fall: RMS joint error against the reference beyond this, rad."""
+    max_root_lag: float = 0.0
+    """Fall: the pelvis more than this behind the reference's along the walking direction, m;
+    0 = off (the paper's). Standing still passes every other test (docs/training_log.md)."""
     lookahead: tuple[int, ...] = (1, 2, 3)
     """Control steps ahead at which the observation shows the reference."""
 

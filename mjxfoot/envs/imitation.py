@@ -153,7 +153,7 @@ class ImitationEnv:
         q_ref, v_ref = lookup(self.ref, self._time(info))
         err = (q - q_ref)[self.tracked]
         com_vel = self._com_vel(data)
-        fallen = self.fallen(data, err)
+        fallen = self.fallen(data, err, q_ref[self.forward] - q[self.forward])
         terms = {
             "joint_pos": rewards.joint_pos(q[self.tracked], q_ref[self.tracked],
                                            cfg.joint_pos_scale),
@@ -170,15 +170,17 @@ class ImitationEnv:
         q_ref = lookup(self.ref, self._time(info))[0]
         return (data.qpos[self.skel_q] - q_ref)[self.tracked]
 
-    def fallen(self, data, tracking_error) -> jnp.ndarray:
-        """Pelvis too low, trunk tilted too far, or tracking lost (documented bounds)."""
+    def fallen(self, data, tracking_error, root_lag) -> jnp.ndarray:
+        """Pelvis too low, trunk tilted too far, tracking lost, or (with `max_root_lag`) left
+        behind by the reference (documented bounds)."""
         cfg = self.config
         height = data.xpos[self.pelvis, 2]
         up = data.xmat[self.pelvis][:, 1]  # MS-Human-700 body frames are y-up
         tilt = jnp.arccos(jnp.clip(up[2], -1.0, 1.0))
         rms = jnp.sqrt(jnp.mean(tracking_error**2))
+        lagging = (root_lag > cfg.max_root_lag) if cfg.max_root_lag > 0 else False
         return (height < cfg.min_pelvis_height) | (tilt > cfg.max_trunk_tilt) | (
-            rms > cfg.max_tracking_rms)
+            rms > cfg.max_tracking_rms) | lagging
 
     def _com_vel(self, data) -> jnp.ndarray:
         """Linear velocity of the pelvis subtree's centre of mass (MuJoCo's subtree_linvel),
