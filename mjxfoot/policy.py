@@ -11,7 +11,7 @@ noise of the excitation the env receives (`expected_action`), not the action of 
 (`mean-latent`). The map from latent to excitation clips at 0, so where a muscle's latent sits
 near its lower bound the noise raises the mean excitation the policy trained with; a stage-1
 PPO policy (36.7 M steps, latents 29 % below the bound) survived 111 control steps under the
-mean latent and 264 under its own noise or under the expected action (docs/training_log.md,
+mean latent, 264 under its own noise and 251 under the expected action (docs/training_log.md,
 2026-12-16).
 """
 
