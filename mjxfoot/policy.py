@@ -77,6 +77,19 @@ def expected_action(mean, std, group_of, groups: int, amplitude, squashed: bool 
     return 2.0 * xp.sum(u * w, axis=-1) - 1.0
 
 
+def deterministic_action(mean, std, group_of, groups: int, amplitude, action: str = "expected",
+                         squashed: bool = False, xp=np):
+    """The evaluation action of a latent N(mean, std^2) (`squashed`: tanh of it, SAC), one of
+    `ACTIONS`: its expectation through the DynSyn map, or the mean latent's action. One branch
+    for the trainer (jax.numpy) and the export (numpy)."""
+    if action == "mean-latent":
+        latent = xp.tanh(mean) if squashed else mean
+        return grouped_action(latent, group_of, groups, amplitude, xp)
+    if action != "expected":
+        raise ValueError(f"action {action!r}: one of {ACTIONS}")
+    return expected_action(mean, std, group_of, groups, amplitude, squashed, xp)
+
+
 def _mean_clip(mu, sigma, lo, hi, xp):
     """E[clip(g, lo, hi)] for g ~ N(mu, sigma^2), exact (lo <= hi)."""
     erf = _erf(xp)
@@ -179,12 +192,12 @@ class NumpyPolicy:
         the expected action under the policy's noise, or the mean latent's (`ACTIONS`; None:
         expected where the export has the noise)."""
         action = self.check_action(action)
-        if action == "mean-latent":
+        if self.default_action != "expected":  # an old export: no noise, mean latent only
             return grouped_action(self.latent(obs, xp), self.group_of, self.groups,
                                   self.amplitude, xp)
         mean, std = self.noise(obs, xp)
-        return expected_action(mean, std, self.group_of, self.groups, self.amplitude,
-                               self.kind == "squashed", xp)
+        return deterministic_action(mean, std, self.group_of, self.groups, self.amplitude,
+                                    action, self.kind == "squashed", xp)
 
     def __call__(self, obs: np.ndarray, action: str | None = None) -> np.ndarray:
         obs = np.asarray(obs, np.float32)

@@ -30,7 +30,7 @@ from flax import struct
 from mjxfoot.config_io import save_json
 from mjxfoot.constants import ROOT_JOINTS
 from mjxfoot.errors import ModelFormatError
-from mjxfoot.policy import ACTIONS, expected_action, grouped_action
+from mjxfoot.policy import deterministic_action, grouped_action
 
 GROUPING_FILE = "dynsyn_{variant}.json"
 SHIPPED_DIR = Path(__file__).resolve().parents[2] / "models" / "dynsyn"
@@ -260,8 +260,5 @@ class ActionMap:
                       squashed: bool = False) -> jnp.ndarray:
         """The evaluation action of a Gaussian latent N(mean, std^2) (`squashed`: tanh of it):
         its expectation through this map, or the mean latent's action (mjxfoot.policy)."""
-        if action == "mean-latent":
-            return self(jnp.tanh(mean) if squashed else mean, amplitude)
-        if action != "expected":
-            raise ValueError(f"action {action!r}: one of {ACTIONS}")
-        return expected_action(mean, std, self.group_of, self.groups, amplitude, squashed, jnp)
+        return deterministic_action(mean, std, self.group_of, self.groups, amplitude, action,
+                                    squashed, jnp)
