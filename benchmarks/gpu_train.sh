@@ -19,8 +19,9 @@ set -uo pipefail
 source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}; NAME=${NAME:?}; STAGE=${STAGE:-rigid}; LEARNER=${LEARNER:-ppo}
 mkdir -p /tmp/runs
-# minutes left for training: the call's budget less what unpacking took and a 75 s margin
-minutes() { python3 -c "print(round(max(1.0, min(${MINUTES:-60}, (${CALL_S:-570} - $SECONDS - 75) / 60)), 2))"; }
+# minutes left for training: the call's budget less what unpacking took and a margin (MARGIN_S)
+# for the last evaluation, checkpoint and pack: 75 s ran over on a fresh machine (2026-12-16)
+minutes() { python3 -c "print(round(max(1.0, min(${MINUTES:-60}, (${CALL_S:-570} - $SECONDS - ${MARGIN_S:-120}) / 60)), 2))"; }
 args=(--stage "$STAGE" --learner "$LEARNER" --preset "${PRESET:-paper}" --run-dir "/tmp/runs/$NAME"
       --no-progress --set keep_checkpoints=1 --set "checkpoint_every_s=${CKPT_S:-120}")
 # a warm machine still holds a run's last chunk (at least as new as any carried copy)
