@@ -2,11 +2,12 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from mjxfoot.cli import main
 from mjxfoot.errors import MjxfootError
-from mjxfoot.rl.curves import last_eval, load_run, series
+from mjxfoot.rl.curves import EPISODE_STEPS, last_eval, load_run, series
 
 
 def _run(tmp_path, name, evals):
@@ -14,7 +15,8 @@ def _run(tmp_path, name, evals):
     run.mkdir()
     rows = [{"env_steps": 0, "perf/compile_s": 9.0}]
     for i in range(1, 41):
-        row = {"env_steps": i * 1000, "train/reward_per_step": float(i), "perf/train_s": i * 2.0}
+        row = {"env_steps": i * 1000, "train/reward_per_step": float(i), "perf/train_s": i * 2.0,
+               "train/episodes_ended": float(i)}
         if i % 10 == 0:
             row |= {"eval/fall_rate": 1.0 - i / 40, "eval/episode_length": 10.0 * i,
                     "eval/joint_rmse_deg": 40.0 / i, "eval/forward_speed": i / 32,
@@ -32,6 +34,16 @@ def test_series_and_last_evaluation(tmp_path):
     assert last["env_steps"] == 40_000 and last["eval/forward_speed"] == 1.25
     assert last["perf/train_s"] == 80.0
     assert last_eval(rows[:5]) == {}  # no evaluation logged yet
+
+
+def test_steps_per_episode_from_episodes_ended(tmp_path):
+    rows = load_run(_run(tmp_path, "a", 41))
+    x, y = series(rows, EPISODE_STEPS)
+    # 1000 steps per iteration, i episodes ended in iteration i (the first one has no "before"
+    # but the compile row's env_steps 0)
+    assert list(x[:3]) == [1000, 2000, 3000]
+    np.testing.assert_allclose(y, 1000.0 / np.arange(1, 41))
+    assert series(rows[:1], EPISODE_STEPS)[0].size == 0
 
 
 def test_cli_draws_runs_side_by_side(tmp_path, capsys):

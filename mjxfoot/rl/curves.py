@@ -11,10 +11,18 @@ import numpy as np
 from mjxfoot.errors import MjxfootError
 from mjxfoot.rl.logger import read_jsonl
 
-PANELS = (("train/reward_per_step", "reward per control step (train)"),
-          ("eval/episode_length", "evaluation episode length (steps)"),
-          ("eval/joint_rmse_deg", "joint-angle RMSE (deg, eval)"),
-          ("eval/forward_speed", "forward speed (m/s, eval)"))
+EPISODE_STEPS = "train/steps_per_episode"
+"""Derived: control steps logged per episode ended over the iteration (`train/episodes_ended`),
+the training episodes' mean length once episodes end every iteration. Evaluations are rare in a
+GPU run; this is what shows a run surviving longer between them."""
+PANELS = ((("train/reward_per_step", "reward per control step (train)"),
+           (EPISODE_STEPS, "steps per ended episode (train)"),
+           ("reward/joint_pos", "reward/joint_pos (train)"),
+           ("reward/forward_vel", "reward/forward_vel (train)")),
+          (("eval/episode_length", "evaluation episode length (steps)"),
+           ("eval/joint_rmse_deg", "joint-angle RMSE (deg, eval)"),
+           ("eval/forward_speed", "forward speed (m/s, eval)"),
+           ("eval/fall_rate", "fall rate (eval)")))
 TARGETS = {"eval/joint_rmse_deg": 5.0, "eval/forward_speed": 1.25}  # issue 7's walking targets
 LAST = ("env_steps", "perf/train_s", "eval/fall_rate", "eval/episode_length",
         "eval/joint_rmse_deg", "eval/forward_speed", "eval/episode_return")
@@ -33,8 +41,24 @@ def load_run(run: str | os.PathLike) -> list[dict]:
 
 
 def series(rows: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
-    """(env steps, values) of the rows that carry `metric`."""
+    """(env steps, values) of the rows that carry `metric` (or, for EPISODE_STEPS, the rows
+    from which it is derived)."""
+    if metric == EPISODE_STEPS:
+        return _steps_per_episode(rows)
     pts = [(r["env_steps"], r[metric]) for r in rows if metric in r]
+    if not pts:
+        return np.zeros(0), np.zeros(0)
+    x, y = np.asarray(pts, float).T
+    return x, y
+
+
+def _steps_per_episode(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    pts, before = [], None
+    for r in rows:
+        if "train/episodes_ended" in r and before is not None and r["train/episodes_ended"] > 0:
+            pts.append((r["env_steps"], (r["env_steps"] - before) / r["train/episodes_ended"]))
+        if "train/episodes_ended" in r or before is None:
+            before = r["env_steps"]
     if not pts:
         return np.zeros(0), np.zeros(0)
     x, y = np.asarray(pts, float).T
@@ -55,26 +79,34 @@ def last_eval(rows: list[dict]) -> dict:
 
 def plot_curves(runs: dict[str, list[dict]], path: str | os.PathLike,
                 smooth: int = 5) -> Path:
-    """One panel per metric of PANELS, one line per run (label -> rows); the training reward
-    is smoothed by a running mean over `smooth` logged iterations."""
+    """One panel per metric of PANELS (training above, evaluation below), one line per run
+    (label -> rows); training curves are smoothed by a running mean over `smooth` logged
+    iterations. A panel no run has data for says so."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4))
-    for ax, (metric, title) in zip(axes, PANELS, strict=True):
-        for label, rows in runs.items():
+    cols = len(PANELS[0])
+    fig, axes = plt.subplots(len(PANELS), cols, figsize=(4.2 * cols, 3.2 * len(PANELS)))
+    for ax, (metric, title) in zip(axes.flat, [p for row in PANELS for p in row], strict=True):
+        drawn = 0
+        for i, (label, rows) in enumerate(runs.items()):
             x, y = series(rows, metric)
-            if metric.startswith("train/") and len(y) >= smooth > 1:
+            if not metric.startswith("eval/") and len(y) >= smooth > 1:
                 y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
                 x = x[smooth - 1:]
-            ax.plot(x / 1e6, y, label=label, marker="o" if len(x) < 30 else None, ms=3)
+            ax.plot(x / 1e6, y, label=label, color=f"C{i}", ms=3,
+                    marker="o" if 0 < len(x) < 30 else None)
+            drawn += len(x)
         if metric in TARGETS:
             ax.axhline(TARGETS[metric], color="0.4", ls="--", lw=1, label="target")
+        if not drawn:
+            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes,
+                    color="0.5")
         ax.set(title=title, xlabel="control steps (millions)")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    axes.flat[0].legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
