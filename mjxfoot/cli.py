@@ -19,7 +19,9 @@ def _write(result: dict, out: str | None) -> None:
 
 
 def _action_argument(s) -> None:
-    s.add_argument("--action", choices=("expected", "mean-latent"), default=None,
+    from mjxfoot.policy import ACTIONS  # numpy only; the parser stays free of jax
+
+    s.add_argument("--action", choices=ACTIONS, default=None,
                    help="the deterministic action: the expected excitation under the policy's "
                    "noise (the default) or the mean latent's (docs/training.md)")
 
