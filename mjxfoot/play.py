@@ -15,7 +15,7 @@ import time
 import mujoco
 import numpy as np
 
-from mjxfoot.envs.imitation import ImitationEnv, excitation
+from mjxfoot.envs.imitation import ImitationEnv, any_fall, excitation
 from mjxfoot.envs.reference import lookup
 from mjxfoot.rl.evaluate import policy_env, tracked_joint_names
 
@@ -67,10 +67,19 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
             "eval/episode_return": float(np.mean([r["ret"] for r in rows])),
             "eval/episode_length": float(length.mean()),
             "eval/fall_rate": float(np.mean([r["fell"] for r in rows])),
+            **fall_cause_rates([r["causes"] for r in rows]),
             "eval/forward_speed": float(np.sum([r["speed"] for r in rows]) / max(length.sum(), 1)),
             "eval/joint_rmse_deg": float(per_joint.mean()),
             "joint_rmse_deg_per_joint": dict(zip(names, map(float, per_joint), strict=True)),
             "perf/run_s": time.perf_counter() - t_start}
+
+
+def fall_cause_rates(causes: list[tuple[str, ...]]) -> dict[str, float]:
+    """`eval/fall_cause/<test>`: the share of episodes whose fall tripped that test (one fall may
+    trip several; "nonfinite": the physics blew up)."""
+    names = (*ImitationEnv.FALL_CAUSES, "nonfinite")
+    return {f"eval/fall_cause/{n}": float(np.mean([n in c for c in causes])) if causes else 0.0
+            for n in names}
 
 
 def reference_state(env, m, d, t0: float) -> None:
@@ -88,7 +97,8 @@ def _episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> dict:
     reference_state(env, m, d, t0)
     info = {"t0": t0, "step": 0}
     obs = np.asarray(env._obs(CData.read(m, d, env.pelvis), info))
-    out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False}
+    out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False,
+           "causes": ()}
     w = env.config.weights
     for k in range(steps):
         d.ctrl[:] = excitation(policy(obs), np)
@@ -99,16 +109,17 @@ def _episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> dict:
         info = {"t0": t0, "step": k + 1}
         data = CData.read(m, d, env.pelvis)
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            out["fell"] = True
+            out["fell"], out["causes"] = True, ("nonfinite",)
             break
-        terms, fallen = env._terms(data, info)
+        terms, causes = env._terms(data, info)
         err = np.asarray(env.tracking_error(data, info))
         out["ret"] += float(sum(getattr(w, n) * float(v) for n, v in terms.items()))
         out["length"] += 1
         out["sq"] += err**2
         out["speed"] += float(data.com_vel[0])
-        if bool(fallen):
+        if bool(any_fall(causes)):
             out["fell"] = True
+            out["causes"] = tuple(k for k, v in causes.items() if bool(v))
             break
         obs = np.asarray(env._obs(data, info))
     return out

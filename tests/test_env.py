@@ -10,7 +10,7 @@ import pytest
 
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
-from mjxfoot.envs.imitation import ImitationEnv
+from mjxfoot.envs.imitation import ImitationEnv, any_fall
 from mjxfoot.model import backend
 
 WORLDS = 2
@@ -40,10 +40,11 @@ def test_same_spaces_for_rigid_and_flex(env, model_dir):
 
 def test_reference_state_scores_max_tracking(env, fns):
     state = fns["reset"](jax.random.PRNGKey(3))
-    terms, fallen = jax.jit(env._terms)(state.data, state.info)
+    terms, causes = jax.jit(env._terms)(state.data, state.info)
     assert float(terms["joint_pos"]) == pytest.approx(1.0, abs=1e-5)
     assert float(terms["joint_vel"]) == pytest.approx(1.0, abs=1e-4)
-    assert not bool(fallen) and float(terms["healthy"]) == 1.0
+    assert set(causes) == set(ImitationEnv.FALL_CAUSES)
+    assert not bool(any_fall(causes)) and float(terms["healthy"]) == 1.0
 
 
 def test_root_lag_ends_an_episode_only_when_asked(env, fns):
@@ -53,9 +54,11 @@ def test_root_lag_ends_an_episode_only_when_asked(env, fns):
     behind = state.data.replace(qpos=state.data.qpos.at[forward].add(-0.6))
     lagging = copy.copy(env)
     lagging.config = dataclasses.replace(env.config, max_root_lag=0.5)
-    assert not bool(jax.jit(env._terms)(behind, state.info)[1])  # off by default
-    assert bool(jax.jit(lagging._terms)(behind, state.info)[1])
-    assert not bool(jax.jit(lagging._terms)(state.data, state.info)[1])  # on the reference
+    assert not bool(any_fall(jax.jit(env._terms)(behind, state.info)[1]))  # off by default
+    causes = jax.jit(lagging._terms)(behind, state.info)[1]
+    assert [k for k, v in causes.items() if bool(v)] == ["root_lag"]  # and nothing else trips
+    terms = jax.jit(lagging._terms)(state.data, state.info)
+    assert not bool(any_fall(terms[1])) and float(terms[0]["healthy"]) == 1.0  # on the reference
 
 
 def test_same_key_same_rollout_and_finite(env, fns):
@@ -156,3 +159,13 @@ def test_reference_is_grounded_for_each_foot(model_dir):
         dt = env.ref.dt  # the height velocity follows the shift (the clip loops)
         expect = (np.roll(env.ground_shift, -1) - np.roll(env.ground_shift, 1)) / (2 * dt)
         np.testing.assert_allclose(dz, expect, atol=1e-4)
+
+
+def test_fall_cause_rates_count_episodes_per_test():
+    from mjxfoot.play import fall_cause_rates
+
+    rates = fall_cause_rates([("pelvis_height", "trunk_tilt"), (), ("pelvis_height",),
+                              ("nonfinite",)])
+    assert rates == {"eval/fall_cause/pelvis_height": 0.5, "eval/fall_cause/trunk_tilt": 0.25,
+                     "eval/fall_cause/tracking": 0.0, "eval/fall_cause/root_lag": 0.0,
+                     "eval/fall_cause/nonfinite": 0.25}

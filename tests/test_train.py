@@ -214,6 +214,10 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
     for variant in ("rigid", "flex-native"):
         out = play(policy, variant, episodes=1, steps=3, model_dir=model_dir)
         assert out["eval/episode_length"] >= 1 and np.isfinite(out["eval/joint_rmse_deg"])
+        causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
+        assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"]
+        assert (sum(causes) >= out["eval/fall_rate"]) and (sum(causes) > 0) == (
+            out["eval/fall_rate"] > 0)  # a fall names at least one test
 
 
 def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):

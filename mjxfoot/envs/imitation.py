@@ -8,6 +8,9 @@ Observation layout: `ImitationEnv.obs_layout` (name -> slice), documented in doc
 
 from __future__ import annotations
 
+import functools
+import operator
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -45,6 +48,11 @@ def _subtree_mask(m, root: int):
             a = int(m.body_parentid[a])
         mask[b] = float(a == root)
     return mask
+
+
+def any_fall(causes: dict) -> jnp.ndarray:
+    """Fallen: any of ImitationEnv.fall_causes."""
+    return functools.reduce(operator.or_, causes.values())
 
 
 def excitation(action, xp=jnp):
@@ -136,7 +144,8 @@ class ImitationEnv:
         data = state.data.replace(ctrl=ctrl)
         data = jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.mx, d), data)
         info = {**state.info, "step": state.info["step"] + 1}
-        terms, fallen = self._terms(data, info)
+        terms, causes = self._terms(data, info)
+        fallen = any_fall(causes)
         w = self.config.weights
         reward = sum(getattr(w, k) * v for k, v in terms.items())
         truncated = (info["step"] >= self.config.episode_steps) & ~fallen
@@ -153,7 +162,8 @@ class ImitationEnv:
         q_ref, v_ref = lookup(self.ref, self._time(info))
         err = (q - q_ref)[self.tracked]
         com_vel = self._com_vel(data)
-        fallen = self.fallen(data, err, q_ref[self.forward] - q[self.forward])
+        causes = self.fall_causes(data, err, q_ref[self.forward] - q[self.forward])
+        fallen = any_fall(causes)
         terms = {
             "joint_pos": rewards.joint_pos(q[self.tracked], q_ref[self.tracked],
                                            cfg.joint_pos_scale),
@@ -163,24 +173,29 @@ class ImitationEnv:
             "forward_vel": rewards.forward_vel(com_vel[0], cfg.target_speed, cfg.forward_vel_scale),
             "healthy": rewards.healthy(fallen),
         }
-        return terms, fallen
+        return terms, causes
 
     def tracking_error(self, data, info) -> jnp.ndarray:
         """Tracked-joint error against the reference at the state's time, rad."""
         q_ref = lookup(self.ref, self._time(info))[0]
         return (data.qpos[self.skel_q] - q_ref)[self.tracked]
 
-    def fallen(self, data, tracking_error, root_lag) -> jnp.ndarray:
-        """Pelvis too low, trunk tilted too far, tracking lost, or (with `max_root_lag`) left
-        behind by the reference (documented bounds)."""
+    FALL_CAUSES = ("pelvis_height", "trunk_tilt", "tracking", "root_lag")
+
+    def fall_causes(self, data, tracking_error, root_lag) -> dict[str, jnp.ndarray]:
+        """Each fall test on its own (FALL_CAUSES; documented bounds): pelvis too low, trunk
+        tilted too far, tracking lost, or (with `max_root_lag`) left behind by the reference.
+        Kept apart so an evaluation can say which one ends its episodes."""
         cfg = self.config
-        height = data.xpos[self.pelvis, 2]
         up = data.xmat[self.pelvis][:, 1]  # MS-Human-700 body frames are y-up
         tilt = jnp.arccos(jnp.clip(up[2], -1.0, 1.0))
         rms = jnp.sqrt(jnp.mean(tracking_error**2))
-        lagging = (root_lag > cfg.max_root_lag) if cfg.max_root_lag > 0 else False
-        return (height < cfg.min_pelvis_height) | (tilt > cfg.max_trunk_tilt) | (
-            rms > cfg.max_tracking_rms) | lagging
+        lagging = (root_lag > cfg.max_root_lag) if cfg.max_root_lag > 0 else \
+            jnp.zeros_like(root_lag, dtype=bool)
+        return {"pelvis_height": data.xpos[self.pelvis, 2] < cfg.min_pelvis_height,
+                "trunk_tilt": tilt > cfg.max_trunk_tilt,
+                "tracking": rms > cfg.max_tracking_rms,
+                "root_lag": lagging}
 
     def _com_vel(self, data) -> jnp.ndarray:
         """Linear velocity of the pelvis subtree's centre of mass (MuJoCo's subtree_linvel),
