@@ -17,7 +17,7 @@ import numpy as np
 
 from mjxfoot.envs.imitation import ImitationEnv, any_fall, excitation
 from mjxfoot.envs.reference import lookup
-from mjxfoot.rl.evaluate import policy_env, tracked_joint_names
+from mjxfoot.rl.evaluate import CAUSES, policy_env, tracked_joint_names
 
 
 @dataclasses.dataclass
@@ -77,9 +77,8 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
 def fall_cause_rates(causes: list[tuple[str, ...]]) -> dict[str, float]:
     """`eval/fall_cause/<test>`: the share of episodes whose fall tripped that test (one fall may
     trip several; "nonfinite": the physics blew up)."""
-    names = (*ImitationEnv.FALL_CAUSES, "nonfinite")
     return {f"eval/fall_cause/{n}": float(np.mean([n in c for c in causes])) if causes else 0.0
-            for n in names}
+            for n in CAUSES}
 
 
 def reference_state(env, m, d, t0: float) -> None:

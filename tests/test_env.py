@@ -169,3 +169,19 @@ def test_fall_cause_rates_count_episodes_per_test():
     assert rates == {"eval/fall_cause/pelvis_height": 0.5, "eval/fall_cause/trunk_tilt": 0.25,
                      "eval/fall_cause/tracking": 0.0, "eval/fall_cause/root_lag": 0.0,
                      "eval/fall_cause/nonfinite": 0.25}
+
+
+def test_evaluator_counts_each_cause_at_the_fall_step_only():
+    from types import SimpleNamespace
+
+    from mjxfoot.rl.evaluate import CAUSES, _count_causes
+
+    counts = {k: jnp.zeros(3) for k in CAUSES}
+    tripped = {k: jnp.array([True, True, False]) for k in ImitationEnv.FALL_CAUSES}
+    nxt = SimpleNamespace(terminated=jnp.array([True, True, False]))
+    # world 0 falls now; world 1 fell before (not alive); world 2 blows up
+    out = _count_causes(counts, tripped, jnp.array([True, False, True]), nxt,
+                        jnp.array([True, True, False]))
+    for k in ImitationEnv.FALL_CAUSES:
+        np.testing.assert_array_equal(out[k], [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(out["nonfinite"], [0.0, 0.0, 1.0])

@@ -176,6 +176,8 @@ def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     assert {"hip_flexion_r", "knee_angle_r", "ankle_angle_r"} <= set(per_joint)
     assert all(np.isfinite(v) and v >= 0 for v in per_joint.values())
     assert np.isfinite(out["eval/forward_speed"])
+    causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
+    assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
 
 
 def test_same_seed_same_metrics(ppo_runs):
@@ -215,9 +217,8 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
         out = play(policy, variant, episodes=1, steps=3, model_dir=model_dir)
         assert out["eval/episode_length"] >= 1 and np.isfinite(out["eval/joint_rmse_deg"])
         causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
-        assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"]
-        assert (sum(causes) >= out["eval/fall_rate"]) and (sum(causes) > 0) == (
-            out["eval/fall_rate"] > 0)  # a fall names at least one test
+        # a fall names at least one test
+        assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
 
 
 def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):

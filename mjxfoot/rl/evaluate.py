@@ -6,8 +6,18 @@ import jax
 import jax.numpy as jnp
 
 from mjxfoot.envs import wrappers
-from mjxfoot.envs.imitation import excitation
+from mjxfoot.envs.imitation import ImitationEnv, excitation
 from mjxfoot.envs.wrappers import _finite
+
+CAUSES = (*ImitationEnv.FALL_CAUSES, "nonfinite")
+
+
+def _count_causes(counts: dict, causes: dict, alive, nxt, finite) -> dict:
+    """Add 1 to each fall test a world trips at the step it falls (several may trip at once;
+    "nonfinite": the physics blew up, its tests are not read)."""
+    ends = alive & nxt.terminated & finite
+    out = {k: counts[k] + (ends & causes[k]) for k in ImitationEnv.FALL_CAUSES}
+    return out | {"nonfinite": counts["nonfinite"] + (alive & ~finite)}
 
 
 def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record: bool = False):
@@ -24,9 +34,11 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
 
     tracking_error = jax.vmap(env.tracking_error)
 
+    terms = jax.vmap(env._terms)
+
     def run(params, key):
         def one(carry, _):
-            s, alive, ret, length, sq, speed = carry
+            s, alive, ret, length, sq, speed, causes = carry
             action = policy_fn(params, s.obs)
             nxt = step(s, action)
             frame = ({"qpos": s.data.qpos, "qvel": s.data.qvel, "act": s.data.act,
@@ -35,18 +47,22 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
             w = alive.astype(jnp.float32)
             err = jnp.nan_to_num(tracking_error(nxt.data, nxt.info)) * w[:, None]
             vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
-            alive = alive & ~nxt.terminated & jax.vmap(_finite)(nxt)
+            finite = jax.vmap(_finite)(nxt)
+            causes = _count_causes(causes, terms(nxt.data, nxt.info)[1], alive, nxt, finite)
+            alive = alive & ~nxt.terminated & finite
             return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sq + err**2,
-                    speed + w * vel), frame
+                    speed + w * vel, causes), frame
 
         z = jnp.zeros(worlds)
         carry = (wrappers.reset_worlds(env, key, worlds), jnp.ones(worlds, bool), z, z,
-                 jnp.zeros((worlds, len(env.tracked))), z)
-        (_, alive, ret, length, sq, speed), traj = jax.lax.scan(one, carry, None, length=steps)
+                 jnp.zeros((worlds, len(env.tracked))), z, {k: z for k in CAUSES})
+        (_, alive, ret, length, sq, speed, causes), traj = jax.lax.scan(one, carry, None,
+                                                                        length=steps)
         n = jnp.maximum(jnp.sum(length), 1.0)
         per_joint = jnp.rad2deg(jnp.sqrt(jnp.sum(sq, axis=0) / n))
         metrics = {"eval/episode_return": jnp.mean(ret), "eval/episode_length": jnp.mean(length),
                    "eval/fall_rate": 1.0 - jnp.mean(alive.astype(jnp.float32)),
+                   **{f"eval/fall_cause/{k}": jnp.mean(v) for k, v in causes.items()},
                    "eval/forward_speed": jnp.sum(speed) / n,
                    "eval/joint_rmse_deg": jnp.mean(per_joint)}
         return (metrics, per_joint, traj) if record else (metrics, per_joint)
@@ -64,8 +80,6 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
     its own config (`variant` overrides the model); `action`: mjxfoot.policy.ACTIONS."""
     import time
-
-    from mjxfoot.envs.imitation import ImitationEnv
 
     env = policy_env(ImitationEnv, policy, variant, model_dir)
     env_cfg = env.config
