@@ -15,7 +15,7 @@ if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settin
   for vw in ${PROFILE_VARIANTS:-rigid}; do  # VARIANT or VARIANT:WORLDS
     v=${vw%%:*}; w=${PROFILE_WORLDS:-8192}; [[ "$vw" == *:* ]] && w=${vw#*:}
     timeout -s ABRT -k 10 "$PROFILE_S" python3 -m mjxfoot.cli bench --profile --variants "$v" \
-      --worlds "$w" --steps 50 --out "$OUT/profile_$v.json" \
+      --impl "${IMPL:-jax}" --worlds "$w" --steps 50 --out "$OUT/profile_$v.json" \
       --profile-parts "${PROFILE_PARTS:-stages,env,settings}" ${PROFILE_SETTINGS:+--settings $PROFILE_SETTINGS} \
       > "$OUT/profile_$v.log" 2>&1
     echo "profile $v rc=$?"; tail -c 600 "$OUT/profile_$v.log"
