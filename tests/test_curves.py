@@ -20,7 +20,7 @@ def _run(tmp_path, name, evals):
         if i % 10 == 0:
             row |= {"eval/fall_rate": 1.0 - i / 40, "eval/episode_length": 10.0 * i,
                     "eval/joint_rmse_deg": 40.0 / i, "eval/forward_speed": i / 32,
-                    "eval/episode_return": 100.0 * i}
+                    "eval/episode_return": 100.0 * i, "eval/fall_cause/trunk_tilt": i / 80}
         rows.append(row)
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:evals]))
     return run
@@ -32,7 +32,7 @@ def test_series_and_last_evaluation(tmp_path):
     assert list(x) == [10_000, 20_000, 30_000, 40_000] and y[-1] == 0.0
     last = last_eval(rows)
     assert last["env_steps"] == 40_000 and last["eval/forward_speed"] == 1.25
-    assert last["perf/train_s"] == 80.0
+    assert last["perf/train_s"] == 80.0 and last["eval/fall_cause/trunk_tilt"] == 0.5
     assert last_eval(rows[:5]) == {}  # no evaluation logged yet
 
 

@@ -66,11 +66,13 @@ def _steps_per_episode(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def last_eval(rows: list[dict]) -> dict:
-    """The last evaluated row's headline numbers (training time: the last logged)."""
+    """The last evaluated row's headline numbers and fall causes (training time: the last
+    logged)."""
     evals = [r for r in rows if "eval/fall_rate" in r]
     if not evals:
         return {}
     out = {k: evals[-1][k] for k in LAST if k in evals[-1]}
+    out |= {k: v for k, v in evals[-1].items() if k.startswith("eval/fall_cause/")}
     trained = [r["perf/train_s"] for r in rows if "perf/train_s" in r]
     if trained:
         out["perf/train_s"] = trained[-1]
