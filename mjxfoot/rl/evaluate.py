@@ -33,7 +33,8 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
     step = jax.vmap(env.step)
 
     tracking_error = jax.vmap(env.tracking_error)
-
+    # the step's fall tests again: env.step folds them into `terminated`, and its State (saved in
+    # every checkpoint) does not carry them apart
     terms = jax.vmap(env._terms)
 
     def run(params, key):
