@@ -4,12 +4,14 @@ compiled functions in-process)."""
 
 import dataclasses
 import json
+import re
 
 import jax
 import numpy as np
 import pytest
 
 from mjxfoot import cli, config_io
+from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.errors import MjxfootError
 from mjxfoot.model.backend import warp_installed
@@ -255,3 +257,22 @@ def test_wall_clock_budget_ends_the_chunk_with_a_checkpoint(ppo_runs, model_dir)
     assert int(run.ts.iteration) == start + 1
     again = loop.prepare(_cfg("ppo"), tmp / "part", resume=True, model_dir=model_dir)
     assert int(again.ts.iteration) == start + 1
+
+
+def test_a_resumed_run_compiles_to_the_fresh_runs_program(ppo_runs, model_dir):
+    """The persistent compile cache is keyed by the lowered program: had a resumed run's program
+    differed from a fresh one's (orbax restores arrays committed to a device, which jit lowers
+    with sharding annotations), every resumed chunk would compile in full again (about a minute
+    per GPU call, minutes on a CPU)."""
+    tmp, _, _ = ppo_runs
+    fresh = loop.prepare(_cfg("ppo"), tmp / "fresh", model_dir=model_dir)
+    resumed = loop.prepare(_cfg("ppo"), tmp / "part", resume=True, model_dir=model_dir)
+
+    def program(run):
+        fn = run.learner.make_iteration(wrappers.batch_step(run.env))
+        text = fn.lower(run.ts, run.env_state).as_text()
+        # MuJoCo Warp numbers its calls per process, one up per lowering: a new process (the
+        # next chunk) gives the same numbers again, this one goes on counting
+        return re.sub(r"call_id = \d+", "call_id = N", text)
+
+    assert program(fresh) == program(resumed)

@@ -143,6 +143,12 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         run.ts = _warm_start(run, Path(init_from), init_meta)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
         run.ts, run.env_state = sharding.place(run.ts, run.env_state, mesh, worlds)
+    else:
+        # orbax restores arrays committed to their device and jit lowers committed arguments
+        # with sharding annotations, so a resumed run's program differed from a fresh one's
+        # and missed the persistent cache (a full recompile per resumed chunk): commit both alike
+        one = jax.sharding.SingleDeviceSharding(mesh.devices.flat[0])
+        run.ts, run.env_state = jax.device_put((run.ts, run.env_state), one)
     config_io.save_json(config_io.to_dict(cfg), run_dir / "config.json")
     return run
 
