@@ -23,6 +23,7 @@ from mjxfoot.envs.reference import from_clip, ground, lookup, phase
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
 from mjxfoot.model.build import build, physics_model, to_mjx
+from mjxfoot.model.c_backend import CData, CPhysics
 from mjxfoot.retarget.clip import load_clip
 
 QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
@@ -68,7 +69,10 @@ class ImitationEnv:
         MuJoCo C data (`mjxfoot.play`), which is how `flex-native` runs a policy."""
         self.config = config
         self.built = build(config.variant, model_dir=model_dir)
-        self.mx = to_mjx(self.built, config.impl) if mjx_model else None
+        backend.check_impl(config.impl)
+        self.c = config.impl == "c" and mjx_model  # MuJoCo C through a host callback
+        self.physics = CPhysics(physics_model(self.built), config.substeps) if self.c else None
+        self.mx = to_mjx(self.built, config.impl) if mjx_model and not self.c else None
         m = self.built.model
         self._initial = self.initial_data() if mjx_model else None
         self.skeletal_names = self.built.skeletal_joint_names
@@ -114,8 +118,10 @@ class ImitationEnv:
     def _time(self, info) -> jnp.ndarray:
         return info["t0"] + info["step"] * self.config.ctrl_dt
 
-    def initial_data(self, worlds: int = 1) -> mjx.Data:
+    def initial_data(self, worlds: int = 1) -> mjx.Data | CData:
         """A world's initial Data, with backend buffers for `worlds` worlds (warp's contacts)."""
+        if self.c:
+            return self.physics.initial()
         return backend.make_data(physics_model(self.built, self.config.impl), self.config.impl,
                                  worlds)
 
@@ -128,21 +134,32 @@ class ImitationEnv:
         key, k_phase = jax.random.split(key)
         t0 = jax.random.uniform(k_phase, (), minval=0.0, maxval=self.ref.period)
         q_ref, v_ref = lookup(self.ref, t0)
-        data = self._initial if base is None else base.where(jnp.bool_(True), backend.make_data(
-            physics_model(self.built, self.config.impl), self.config.impl, like=base))
-        data = data.replace(qpos=data.qpos.at[self.skel_q].set(q_ref),
-                            qvel=data.qvel.at[self.skel_v].set(v_ref))
-        data = mjx.forward(self.mx, data)
+        data = self._reset_data(base, q_ref, v_ref)
         info = {"step": jnp.zeros((), jnp.int32), "t0": t0, "key": key}
         zero = jnp.zeros(())
         metrics = {f"reward/{k}": zero for k in self._term_names()}
         return State(data, self._obs(data, info), zero, jnp.zeros((), bool), jnp.zeros((), bool),
                      metrics, info)
 
+    def _reset_data(self, base, q_ref, v_ref):
+        """The model's initial state with the skeleton at (q_ref, v_ref), forwarded."""
+        data = self._initial if base is None or self.c else base.where(
+            jnp.bool_(True), backend.make_data(physics_model(self.built, self.config.impl),
+                                               self.config.impl, like=base))
+        qpos, qvel = data.qpos.at[self.skel_q].set(q_ref), data.qvel.at[self.skel_v].set(v_ref)
+        if self.c:  # a fresh MuJoCo C state: no activation or warm start carried over
+            return self.physics.forward(qpos, jnp.zeros_like(qvel).at[self.skel_v].set(v_ref))
+        return mjx.forward(self.mx, data.replace(qpos=qpos, qvel=qvel))
+
+    def physics_step(self, data, ctrl):
+        """`substeps` physics steps under excitation `ctrl`."""
+        if self.c:
+            return self.physics.step(data, ctrl)
+        data = data.replace(ctrl=ctrl)
+        return jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.mx, d), data)
+
     def step(self, state: State, action: jnp.ndarray) -> State:
-        ctrl = excitation(action)
-        data = state.data.replace(ctrl=ctrl)
-        data = jax.lax.fori_loop(0, self.config.substeps, lambda _, d: mjx.step(self.mx, d), data)
+        data = self.physics_step(state.data, excitation(action))
         info = {**state.info, "step": state.info["step"] + 1}
         terms, causes = self._terms(data, info)
         fallen = any_fall(causes)

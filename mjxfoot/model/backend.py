@@ -1,5 +1,6 @@
 """Which MJX implementation simulates a variant: `jax` (MJX's JAX backend, the default, every
-platform) or `warp` (MuJoCo Warp through MJX: its own GPU kernels, also runs on the CPU).
+platform) or `warp` (MuJoCo Warp through MJX: its own GPU kernels, also runs on the CPU); the
+env and the learners also take `c` (MuJoCo C through a host callback, `c_backend`).
 
 Both take the same lean MjModel and give an `mjx.Data` with the same public fields, so the env
 and the learners do not change. What differs, and is handled here:
@@ -25,7 +26,9 @@ import mujoco
 
 from mjxfoot.errors import MjxfootError, UnsupportedFeatureError
 
-IMPLS = ("jax", "warp")
+IMPLS = ("jax", "warp", "c")
+"""`c`: MuJoCo C itself through a host callback (`mjxfoot.model.c_backend`), the CPU backend of
+the env and the learners; the MJX functions here (`put_model`, `make_data`) take jax or warp."""
 CONTACT_MARGIN = 2
 """Warp's contact buffer holds this many times the JAX backend's candidate contacts per world:
 MuJoCo's own collision functions (which Warp follows) may return more points per pair."""
@@ -40,6 +43,13 @@ def gpu_impl() -> str:
     does not allow)."""
     one_gpu = jax.default_backend() == "gpu" and jax.device_count() == 1
     return "warp" if one_gpu and warp_installed() else "jax"
+
+
+def default_impl() -> str:
+    """The backend the presets train with: `gpu_impl()` on a GPU; on a CPU `c`, MuJoCo C itself
+    (there it runs the imitation env about 8 times faster than MJX's JAX backend, and a training
+    program compiles in seconds instead of minutes: docs/benchmarks.md)."""
+    return gpu_impl() if jax.default_backend() == "gpu" else "c"
 
 
 def check_impl(impl: str) -> None:
@@ -70,6 +80,9 @@ def physics_model(mjx_model: mujoco.MjModel, impl: str) -> mujoco.MjModel:
 def put_model(model: mujoco.MjModel, impl: str, name: str):
     """`mjx.put_model` for `impl`; a feature the backend lacks raises UnsupportedFeatureError."""
     check_impl(impl)
+    if impl == "c":
+        raise MjxfootError(f"{name}: impl='c' is MuJoCo C itself, which the env and the learners "
+                           "run (mjxfoot.model.c_backend); MJX takes impl=jax or impl=warp")
     from mjxfoot.mjx_import import mjx
 
     if impl == "warp":

@@ -10,7 +10,9 @@ The env state keeps only what the next physics step reads (MuJoCo's integration 
 qvel, act, qacc_warmstart, ctrl, time, applied forces...) plus observation, flags, metrics, info;
 the derived MJX fields are recomputed by `mjx.step` (its first act is `forward`), so a restored
 run takes bit-identical steps while a checkpoint of thousands of flex worlds stays megabytes
-instead of gigabytes (the dense constraint Jacobians are not saved).
+instead of gigabytes (the dense constraint Jacobians are not saved). With MuJoCo C as the physics
+(`impl="c"`, `mjxfoot.model.c_backend`) the integration state is `CData.state` (its float64 bits),
+saved with qpos, qvel and act.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from mjxfoot.errors import MjxfootError
 
 DATA_FIELDS = ("qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "time", "eq_active",
                "mocap_pos", "mocap_quat", "qfrc_applied", "xfrc_applied", "userdata")
+C_DATA_FIELDS = ("state", "qpos", "qvel", "act")
 
 
 class CheckpointError(MjxfootError):
@@ -34,7 +37,8 @@ class CheckpointError(MjxfootError):
 
 def env_to_saved(env_state):
     """orbax cannot store empty arrays (no mocap bodies, no history): those stay the template's."""
-    data = {f: getattr(env_state.data, f) for f in DATA_FIELDS
+    fields = C_DATA_FIELDS if hasattr(env_state.data, "state") else DATA_FIELDS
+    data = {f: getattr(env_state.data, f) for f in fields
             if getattr(env_state.data, f) is not None and getattr(env_state.data, f).size}
     return env_state.replace(data=data)
 

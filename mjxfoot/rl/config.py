@@ -42,8 +42,12 @@ class TrainConfig:
 
     @classmethod
     def tiny(cls, **kw) -> TrainConfig:
-        """Minutes on a 2-core CPU: what tests and laptops run."""
-        base = {"env": EnvConfig.tiny(), "ppo": PPOConfig.tiny(**MUSCLE_PPO_INIT),
+        """Minutes on a 2-core CPU: what tests and laptops run (on a CPU with MuJoCo C,
+        `backend.default_impl`)."""
+        from mjxfoot.model.backend import default_impl
+
+        base = {"env": EnvConfig.tiny(impl=default_impl()),
+                "ppo": PPOConfig.tiny(**MUSCLE_PPO_INIT),
                 "sac": SACConfig.tiny(), "dynsyn": DynSynConfig(ramp_steps=2_000),
                 "total_steps": 16 * 16 * 8,
                 "checkpoint_every_s": 60.0, "keep_replay": True, "eval_every": 0,
@@ -53,11 +57,11 @@ class TrainConfig:
     @classmethod
     def paper(cls, **kw) -> TrainConfig:
         """The GPU run (one H100): the paper's networks for SAC, thousands of worlds for PPO,
-        MuJoCo Warp where it is installed and a GPU is there (`backend.gpu_impl`; saved in
-        config.json, so a resume keeps it)."""
-        from mjxfoot.model.backend import gpu_impl
+        MuJoCo Warp where it is installed and a GPU is there, MuJoCo C on a CPU
+        (`backend.default_impl`; saved in config.json, so a resume keeps it)."""
+        from mjxfoot.model.backend import default_impl
 
-        return cls(**{"env": EnvConfig(impl=gpu_impl()), **kw})
+        return cls(**{"env": EnvConfig(impl=default_impl()), **kw})
 
     @property
     def learner_config(self):

@@ -107,9 +107,10 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run_dir = Path(run_dir)
     mesh = sharding.world_mesh(cfg.devices)
     if mesh.devices.size > 1 and cfg.env.impl != "jax":
-        raise ConfigError(f"devices={mesh.devices.size} with env.impl={cfg.env.impl}: MuJoCo "
-                          "Warp's contact buffer spans the whole batch and cannot be split by "
-                          "world; train on one device (devices=1) or with env.impl=jax")
+        why = ("MuJoCo Warp's contact buffer spans the whole batch and cannot be split by world"
+               if cfg.env.impl == "warp" else "MuJoCo C steps the batch on the host's threads")
+        raise ConfigError(f"devices={mesh.devices.size} with env.impl={cfg.env.impl}: {why}; "
+                          "train on one device (devices=1) or with env.impl=jax")
     ckpt_dir = run_dir / "checkpoints"
     has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
     checkpointer = Checkpointer(ckpt_dir, cfg.keep_checkpoints)
