@@ -141,3 +141,18 @@ def test_ppo_on_impl_c_resumes_exactly(model_dir, tmp_path):
     for a, b in zip(jax.tree.leaves(whole.ts), jax.tree.leaves(resumed.ts), strict=True):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(whole.env_state.data.state, resumed.env_state.data.state)
+
+
+def test_a_result_is_not_overwritten_by_the_next_call():
+    """The batch reuses its rows: what a call returned must stay as it was."""
+    m = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><joint name="j" type="slide" axis="0 0 1"/><geom size=".1"/>'
+        '</body></worldbody><actuator><motor joint="j"/></actuator></mujoco>')
+    physics = CPhysics(m, substeps=10)
+    start = physics.initial()
+    step = jax.jit(physics.step)
+    up = step(start, jnp.ones(1))
+    kept = np.array(up.state)
+    down = step(start, -jnp.ones(1))
+    np.testing.assert_array_equal(np.asarray(up.state), kept)
+    assert float(up.qpos[0]) > float(down.qpos[0])  # pushed up vs pushed down

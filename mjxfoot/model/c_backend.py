@@ -116,7 +116,7 @@ class CPhysics:
 
     def _read(self, b: mujoco.batch.Batch, failed: np.ndarray, lead: tuple[int, ...]) -> CData:
         n = b.nsim
-        out = {"state": np.ascontiguousarray(b.state).view(np.uint32)}
+        out = {"state": b.state.copy().view(np.uint32)}  # a copy: the batch reuses its rows
         for f in ("qpos", "qvel", "act") + DERIVED:
             out[f] = np.asarray(b.bind(f), np.float32).reshape(n, *self._shapes[f])
         if failed.size:
