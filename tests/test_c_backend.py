@@ -97,14 +97,16 @@ def test_nonfinite_world_is_reset_and_counted(env, fns):
     clean = fns["batch_step"](states, actions)
     rows = _rows(states.data).copy()
     rows[0, :] = np.nan  # the world's own MuJoCo C state, not just its float32 copies
+    v0 = env.physics._component(mujoco.mjtState.mjSTATE_QVEL)[0]
+    rows[1, v0] = 1e11  # finite, but what MuJoCo calls a diverged simulation
     poisoned = states.replace(data=states.data.replace(
         state=jnp.asarray(np.ascontiguousarray(rows).view(np.uint32))))
     out = fns["batch_step"](poisoned, actions)
-    np.testing.assert_array_equal(np.asarray(out.metrics["perf/nonfinite_resets"]), [1, 0, 0])
+    np.testing.assert_array_equal(np.asarray(out.metrics["perf/nonfinite_resets"]), [1, 1, 0])
     assert np.isfinite(np.asarray(out.obs)).all() and float(out.reward[0]) == 0.0
     assert bool(out.terminated[0]) and int(out.info["step"][0]) == 0
-    assert np.isfinite(_rows(out.data)[0]).all()  # reset to a fresh state
-    np.testing.assert_array_equal(np.asarray(out.data.state[1:]), np.asarray(clean.data.state[1:]))
+    assert (np.abs(_rows(out.data)[:2]) < 1e10).all()  # both reset to a fresh state
+    np.testing.assert_array_equal(np.asarray(out.data.state[2]), np.asarray(clean.data.state[2]))
 
 
 def test_truncation_at_the_episode_limit(env, fns):

@@ -15,9 +15,10 @@ callback is a pure function of its inputs (the batch is bit-identical at any thr
 jit, vmap, per-world merging with `where`, checkpoints and exact resume work as with MJX.
 
 As in MJX, the fields other than the state describe the last substep's `forward`, before its
-integration. MuJoCo C's automatic reset of a diverging simulation is turned off, so a blown-up
-world goes non-finite and the env wrapper resets and counts it (`perf/nonfinite_resets`), as it
-does for MJX; a simulation that raises a MuJoCo error comes back non-finite the same way.
+integration. MuJoCo C's automatic reset of a diverging simulation is turned off; instead a world
+whose state MuJoCo calls bad (NaN, or beyond 1e10) comes back with non-finite fields, so the env
+wrapper resets and counts it (`perf/nonfinite_resets`), as it does for MJX; a simulation that
+raises a MuJoCo error comes back non-finite the same way.
 
 JAX does not keep programs with host callbacks in its persistent compilation cache, so each
 process compiles its programs again (seconds: the callback is opaque to XLA).
@@ -41,6 +42,7 @@ STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 DERIVED = ("qacc", "actuator_force", "xpos", "xmat", "xipos", "subtree_com", "cvel")
 """Fields computed by each step, read by the env (with qpos, qvel and act from the state)."""
 THREADS_ENV = "MJXFOOT_C_THREADS"
+MAXVAL = 1e10  # mjMAXVAL: a state value beyond it is "bad" to MuJoCo
 
 
 @struct.dataclass
@@ -119,10 +121,14 @@ class CPhysics:
         out = {"state": b.state.copy().view(np.uint32)}  # a copy: the batch reuses its rows
         for f in ("qpos", "qvel", "act") + DERIVED:
             out[f] = np.asarray(b.bind(f), np.float32).reshape(n, *self._shapes[f])
-        if failed.size:
-            for f in out:
-                if f != "state":
-                    out[f][failed] = np.nan
+        # MuJoCo's own test of a diverged simulation (mju_isBad: NaN or beyond mjMAXVAL), which
+        # its warning reports and its disabled auto-reset would have acted on: the world's
+        # fields go non-finite, so the env resets and counts it
+        bad = ~np.all(np.abs(b.state) <= MAXVAL, axis=1)
+        bad[failed] = True
+        for f in out:
+            if f != "state":
+                out[f][bad] = np.nan
         return CData(**{k: v.reshape(lead + v.shape[1:]) for k, v in out.items()})
 
     def _run(self, rows: np.ndarray, lead: tuple[int, ...], call) -> CData:
