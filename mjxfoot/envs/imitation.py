@@ -148,7 +148,7 @@ class ImitationEnv:
                                                self.config.impl, like=base))
         qpos, qvel = data.qpos.at[self.skel_q].set(q_ref), data.qvel.at[self.skel_v].set(v_ref)
         if self.c:  # a fresh MuJoCo C state: no activation or warm start carried over
-            return self.physics.forward(qpos, jnp.zeros_like(qvel).at[self.skel_v].set(v_ref))
+            return self.physics.forward(qpos, qvel)
         return mjx.forward(self.mx, data.replace(qpos=qpos, qvel=qvel))
 
     def physics_step(self, data, ctrl):
