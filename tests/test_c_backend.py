@@ -97,8 +97,7 @@ def test_nonfinite_world_is_reset_and_counted(env, fns):
     clean = fns["batch_step"](states, actions)
     rows = _rows(states.data).copy()
     rows[0, :] = np.nan  # the world's own MuJoCo C state, not just its float32 copies
-    v0 = env.physics._component(mujoco.mjtState.mjSTATE_QVEL)[0]
-    rows[1, v0] = 1e11  # finite, but what MuJoCo calls a diverged simulation
+    rows[1, env.physics._qvel.start] = 1e11  # finite, but what MuJoCo calls a diverged simulation
     poisoned = states.replace(data=states.data.replace(
         state=jnp.asarray(np.ascontiguousarray(rows).view(np.uint32))))
     out = fns["batch_step"](poisoned, actions)

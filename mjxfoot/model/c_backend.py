@@ -101,11 +101,14 @@ class CPhysics:
                         "xpos": (m.nbody, 3), "xmat": (m.nbody, 3, 3), "xipos": (m.nbody, 3),
                         "subtree_com": (m.nbody, 3), "cvel": (m.nbody, 6)}
         self._lock = threading.Lock()  # a Batch serves one call at a time
+        self._qpos, self._qvel, self._ctrl = (self._component(c) for c in (
+            mujoco.mjtState.mjSTATE_QPOS, mujoco.mjtState.mjSTATE_QVEL,
+            mujoco.mjtState.mjSTATE_CTRL))
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 - one batch per world count, kept with self
     def _batch(self, n: int) -> mujoco.batch.Batch:
         b = mujoco.batch.Batch(self.model, nsim=n, nthread=min(threads(), n))
-        for f in DERIVED + ("qpos", "qvel", "act", "ctrl"):
+        for f in DERIVED:
             b.bind(f)  # outputs are filled only once bound
         return b
 
@@ -153,10 +156,8 @@ class CPhysics:
             qpos, qvel = np.asarray(qpos, np.float64), np.asarray(qvel, np.float64)
             lead = qpos.shape[:-1]
             rows = np.tile(self._initial_row, (int(np.prod(lead, dtype=int)), 1))
-            q0, nq = self._component(mujoco.mjtState.mjSTATE_QPOS)
-            v0, nv = self._component(mujoco.mjtState.mjSTATE_QVEL)
-            rows[:, q0:q0 + nq] = qpos.reshape(-1, nq)
-            rows[:, v0:v0 + nv] = qvel.reshape(-1, nv)
+            rows[:, self._qpos] = qpos.reshape(rows.shape[0], -1)
+            rows[:, self._qvel] = qvel.reshape(rows.shape[0], -1)
             return self._run(rows, lead, lambda b: b.forward())
 
         return self._callback(host, qpos.shape[:-1], qpos, qvel)
@@ -167,8 +168,7 @@ class CPhysics:
             lead = state.shape[:-1]
             rows = np.ascontiguousarray(state, np.uint32).reshape(-1, 2 * self.nstate)
             rows = rows.view(np.float64).copy()
-            c0, nu = self._component(mujoco.mjtState.mjSTATE_CTRL)
-            rows[:, c0:c0 + nu] = np.asarray(ctrl, np.float64).reshape(-1, nu)
+            rows[:, self._ctrl] = np.asarray(ctrl, np.float64).reshape(rows.shape[0], -1)
             return self._run(rows, lead, lambda b: b.step(nstep=self.substeps))
 
         return self._callback(host, data.state.shape[:-1], data.state, ctrl)
@@ -177,13 +177,13 @@ class CPhysics:
         return jax.pure_callback(host, self._result_shapes(tuple(lead)), *args,
                                  vmap_method="broadcast_all")
 
-    def _component(self, component) -> tuple[int, int]:
-        """(offset, size) of a state component inside an mjSTATE_INTEGRATION row (components
-        are stored in the order of their bits)."""
+    def _component(self, component) -> slice:
+        """Where a state component sits in an mjSTATE_INTEGRATION row (components are stored
+        in the order of their bits)."""
         offset = 0
         for bit in (1 << i for i in range(int(mujoco.mjtState.mjNSTATE))):
             size = mujoco.mj_stateSize(self.model, bit) if int(STATE) & bit else 0
             if bit == int(component):
-                return offset, size
+                return slice(offset, offset + size)
             offset += size
         raise ValueError(f"state component {component} is not in mjSTATE_INTEGRATION")
