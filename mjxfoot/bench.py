@@ -164,6 +164,7 @@ def _time_iterations(iteration, ts, states, fills: int, iterations: int) -> tupl
     (SAC's warm-up: updates start once the buffer holds `learning_starts`) and a warm-up one)."""
     from mjxfoot.rl import loop
 
+    ts, states = loop.distinct_buffers((ts, states))  # the iteration donates them
     compiled, compile_s = loop.compile_fn(iteration, ts, states)
     for _ in range(fills):
         ts, states, _ = compiled(ts, states)
@@ -190,7 +191,7 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
     if devices > 1:
         ts, states = sharding.place(ts, states, sharding.world_mesh(devices), worlds)
-    compile_s, elapsed = _time_iterations(agent.make_iteration(step), ts, states,
+    compile_s, elapsed = _time_iterations(agent.make_iteration(step, donate=True), ts, states,
                                           agent.prefill_iterations, iterations)
     spi = agent.steps_per_iteration
     return {"variant": variant, "impl": impl, "learner": learner, "worlds": worlds,
@@ -212,8 +213,9 @@ def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int
                    for s in range(members)]
     ts, states = sweep.init_members(agent, lambda k: wrappers.batch_reset(env, k, worlds),
                                     member_list)
-    compile_s, elapsed = _time_iterations(sweep.batched_iteration(agent, step), ts, states,
-                                          agent.prefill_iterations, iterations)
+    compile_s, elapsed = _time_iterations(
+        sweep.batched_iteration(agent, step, donate=True), ts, states,
+        agent.prefill_iterations, iterations)
     total = members * agent.steps_per_iteration * iterations / elapsed
     return {"variant": variant, "impl": impl, "learner": learner, "members": members,
             "worlds": worlds, "preset": preset, "train_steps_per_s": total,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_ppo import _point_env
 
+from mjxfoot.rl import loop
 from mjxfoot.rl.networks import squashed_log_prob
 from mjxfoot.rl.replay import ReplayBuffer
 from mjxfoot.rl.sac import SAC, SACConfig
@@ -128,3 +129,24 @@ def test_warm_up_collects_without_updates_in_the_same_program():
 def _same(a, b) -> bool:
     return all(np.array_equal(x, y) for x, y in
                zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+
+
+def test_donated_iteration_updates_the_buffer_in_place_with_the_same_result():
+    """The training loop donates (train state, env state): the replay buffer is written in place
+    instead of copied every iteration, and the result is the plain program's."""
+    cfg = SACConfig.tiny(learning_starts=64)
+    reset, step = _point_env(cfg.worlds)
+    sac = SAC(cfg, obs_size=2, action_size=2, total_iterations=4)
+    # the toy env's reset hands one array to several fields, which the loop copies apart
+    fresh = lambda: loop.distinct_buffers(  # noqa: E731
+        (sac.init(jax.random.PRNGKey(0)), reset(jax.random.PRNGKey(1))))
+    plain, donated = sac.make_iteration(step), sac.make_iteration(step, donate=True)
+    ts, env_state = fresh()
+    for _ in range(3):  # one collect-only iteration, then two with updates
+        ts, env_state, _ = plain(ts, env_state)
+    ts_d, env_d = fresh()
+    for _ in range(3):
+        before = ts_d.replay.data["obs"]
+        ts_d, env_d, _ = donated(ts_d, env_d)
+        assert before.is_deleted()  # its memory now holds the new buffer
+    assert _same((ts.actor, ts.q, ts.replay.data), (ts_d.actor, ts_d.q, ts_d.replay.data))

@@ -287,6 +287,20 @@ def compile_fn(fn, *args, key=None):
     return compiled, time.perf_counter() - t
 
 
+def distinct_buffers(tree):
+    """`tree` with every array that appears twice (one object in two leaves) copied: a donated
+    program may not be handed one buffer twice."""
+    seen = set()
+
+    def own(x):
+        if not isinstance(x, jax.Array) or id(x) not in seen:
+            seen.add(id(x))
+            return x
+        return jnp.copy(x)
+
+    return jax.tree.map(own, tree)
+
+
 def _compile_key(run: Run, what: str) -> str:
     """Everything the compiled function depends on (config, DynSyn map, schedule offset)."""
     doc = {k: v for k, v in config_io.to_dict(run.cfg).items()
@@ -308,8 +322,9 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
     cfg, learner = run.cfg, run.learner
     logger = logger or MetricsLogger(run.run_dir)
     env_step = wrappers.batch_step(run.env)
-    iteration, compile_s = compile_fn(learner.make_iteration(env_step), run.ts, run.env_state,
-                                      key=_compile_key(run, "iteration"))
+    run.ts, run.env_state = distinct_buffers((run.ts, run.env_state))
+    iteration, compile_s = compile_fn(learner.make_iteration(env_step, donate=True), run.ts,
+                                      run.env_state, key=_compile_key(run, "iteration"))
     perf = {"perf/compile_s": compile_s}
     run.ts, run.env_state = fill_replay(learner, iteration, run.ts, run.env_state)
     evaluator = None

@@ -238,8 +238,9 @@ class PPO:
         ts = ts.replace(actor=params[0], critic=params[1], opt_state=opt_state, lr_scale=lr_scale)
         return ts, jax.tree.map(jnp.mean, metrics)
 
-    def make_iteration(self, env_step):
-        """A jitted (train state, env state) -> (train state, env state, metrics)."""
+    def make_iteration(self, env_step, donate: bool = False):
+        """A jitted (train state, env state) -> (train state, env state, metrics); `donate`: the
+        caller never reads its arguments again, so XLA may update them in place."""
         def iteration(ts: TrainState, env_state):
             key, k_roll, k_upd = jax.random.split(ts.key, 3)
             env_state, traj = self.rollout(ts, env_state, env_step, k_roll)
@@ -252,4 +253,4 @@ class PPO:
                        "perf/nonfinite_resets": jnp.sum(traj.nonfinite)}
             return ts.replace(iteration=ts.iteration + 1), env_state, metrics
 
-        return jax.jit(iteration)
+        return jax.jit(iteration, donate_argnums=(0, 1) if donate else ())

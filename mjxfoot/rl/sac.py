@@ -109,7 +109,8 @@ class SAC:
         example = {"obs": jnp.zeros(self.obs_size), "action": jnp.zeros(self.latent_size),
                    "reward": jnp.zeros(()), "terminated": jnp.zeros(()),
                    "next_obs": jnp.zeros(self.obs_size)}
-        return SACState(actor, q, q, log_alpha, self.optimizer.init(actor),
+        q_target = jax.tree.map(jnp.copy, q)  # its own buffers: an iteration may donate both
+        return SACState(actor, q, q_target, log_alpha, self.optimizer.init(actor),
                         self.optimizer.init(q), self.alpha_optimizer.init(log_alpha),
                         RunningNorm.create(self.obs_size),
                         ReplayBuffer.create(self.config.buffer_size, example), key,
@@ -222,8 +223,11 @@ class SAC:
         shapes = jax.eval_shape(self._updates, ts, key)[1]
         return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
 
-    def make_iteration(self, env_step):
-        """A jitted (train state, env state) -> (train state, env state, metrics).
+    def make_iteration(self, env_step, donate: bool = False):
+        """A jitted (train state, env state) -> (train state, env state, metrics). `donate`: the
+        caller never reads its arguments again, so XLA updates them in place; without it every
+        iteration copies the replay buffer (at 300k transitions on one CPU core an iteration of
+        32 worlds x 4 steps took 2.27 s plain and 0.74 s donated, 2026-12-17).
 
         The warm-up is the same compiled program (one compile instead of two, each dominated by
         the env's unrolled steps): while the buffer holds fewer than `fill_target` transitions an
@@ -243,4 +247,4 @@ class SAC:
                        "train/dynsyn_amplitude": self.amplitude(ts)}
             return ts.replace(iteration=ts.iteration + learn.astype(jnp.int32)), env_state, metrics
 
-        return jax.jit(iteration)
+        return jax.jit(iteration, donate_argnums=(0, 1) if donate else ())

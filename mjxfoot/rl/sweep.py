@@ -83,9 +83,11 @@ def init_members(learner, reset, member_list: list[dict]):
     return jax.jit(jax.vmap(one))(seeds, hp)
 
 
-def batched_iteration(learner, env_step):
-    """One compiled function: every member's training iteration, vmapped."""
-    return jax.jit(jax.vmap(learner.make_iteration(env_step)))
+def batched_iteration(learner, env_step, donate: bool = False):
+    """One compiled function: every member's training iteration, vmapped (`donate`: as the
+    learners' `make_iteration`, the arguments updated in place)."""
+    return jax.jit(jax.vmap(learner.make_iteration(env_step)),
+                   donate_argnums=(0, 1) if donate else ())
 
 
 def summarize(history: list[dict], evals: dict | None, member_list: list[dict],
@@ -209,7 +211,9 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
     if ckpt.latest_step() is not None:
         ts, env_state, counters, _ = ckpt.restore(ts, env_state, counters)
     step = wrappers.batch_step(env)
-    iteration, compile_s = loop.compile_fn(batched_iteration(learner, step), ts, env_state)
+    ts, env_state = loop.distinct_buffers((ts, env_state))
+    iteration, compile_s = loop.compile_fn(batched_iteration(learner, step, donate=True), ts,
+                                          env_state)
     ts, env_state = loop.fill_replay(learner, iteration, ts, env_state)
     log = gdir / "sweep_metrics.jsonl"
     start, wall = int(ts.iteration[0]), float(counters["wall_s"])
