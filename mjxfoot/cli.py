@@ -269,7 +269,7 @@ def cmd_eval(args) -> dict:
     policy = NumpyPolicy.load(args.policy)
     return {"policy": str(args.policy), **evaluate_policy(policy, args.variant, args.worlds,
                                                           args.steps, args.seed, args.model_dir,
-                                                          args.action)}
+                                                          args.action, args.impl)}
 
 
 def cmd_policy_clip(args) -> dict:
@@ -280,7 +280,7 @@ def cmd_policy_clip(args) -> dict:
 
     setup_jax()
     policy = NumpyPolicy.load(args.policy)
-    source = (f"phase-averaged MJX rollout of {args.policy} ({args.episodes} episodes, seed "
+    source = (f"phase-averaged rollout of {args.policy} ({args.episodes} episodes, seed "
               f"{args.seed}, settle {args.settle_s} s)")
     clip, stats = record_policy_clip(policy, args.variant, args.episodes, args.steps, args.seed,
                                      args.settle_s, args.model_dir, source)
@@ -480,6 +480,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--steps", type=int, default=None, help="default: the episode length")
     s.add_argument("--seed", type=int, default=0)
     _action_argument(s)
+    s.add_argument("--impl", choices=("auto", "trained", "c", "jax", "warp"), default="auto",
+                   help="the backend: auto = this machine's (MuJoCo C on a CPU, MuJoCo Warp or "
+                   "MJX on a GPU); trained = the policy's own")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
     s = sub.add_parser("policy-clip", help="a reference clip from a policy's own rollout "

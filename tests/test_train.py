@@ -14,7 +14,7 @@ from mjxfoot import cli, config_io
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.errors import MjxfootError
-from mjxfoot.model.backend import warp_installed
+from mjxfoot.model.backend import default_impl, warp_installed
 from mjxfoot.policy import NumpyPolicy, PolicyFormatError
 from mjxfoot.rl import loop
 from mjxfoot.rl.checkpoint import CheckpointError
@@ -166,6 +166,26 @@ def test_config_overrides_and_errors():
         resolve(saved=saved, overrides=("sac.batch_size=8",), resumable=("total_steps",))
 
 
+def test_policy_env_picks_the_backend(ppo_runs):
+    from mjxfoot.rl.evaluate import policy_env
+
+    policy = NumpyPolicy.load(ppo_runs[0] / "whole" / "policy.npz")
+
+    class Env:  # records the config it is built with
+        obs_size = policy.obs_size
+
+        def __init__(self, config, model_dir):
+            self.config = config
+
+    trained = policy.meta["config"]["env"]["impl"]
+    assert policy_env(Env, policy, None).config.impl == default_impl()
+    assert policy_env(Env, policy, "flex", impl="auto").config.impl == default_impl()
+    assert policy_env(Env, policy, None, impl="trained").config.impl == trained
+    assert policy_env(Env, policy, None, impl="c").config.impl == "c"
+    with pytest.raises(MjxfootError, match="choose one of"):
+        policy_env(Env, policy, None, impl="mujoco")
+
+
 def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     from mjxfoot.rl.evaluate import evaluate_policy
 
@@ -173,6 +193,7 @@ def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     policy = NumpyPolicy.load(tmp / "whole" / "policy.npz")
     out = evaluate_policy(policy, worlds=2, steps=5, model_dir=model_dir)
     assert out["variant"] == "rigid" and 0.0 <= out["eval/fall_rate"] <= 1.0
+    assert out["impl"] == default_impl()  # this machine's backend, not necessarily the trained
     assert 1.0 <= out["eval/episode_length"] <= 5.0
     per_joint = out["joint_rmse_deg_per_joint"]
     assert {"hip_flexion_r", "knee_angle_r", "ankle_angle_r"} <= set(per_joint)

@@ -77,12 +77,13 @@ def tracked_joint_names(env) -> list[str]:
 
 def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
                     steps: int | None = None, seed: int = 0, model_dir=None,
-                    action: str | None = None) -> dict:
+                    action: str | None = None, impl: str | None = None) -> dict:
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
-    its own config (`variant` overrides the model); `action`: mjxfoot.policy.ACTIONS."""
+    its own config (`variant` overrides the model, `impl` the backend: `policy_env`);
+    `action`: mjxfoot.policy.ACTIONS."""
     import time
 
-    env = policy_env(ImitationEnv, policy, variant, model_dir)
+    env = policy_env(ImitationEnv, policy, variant, model_dir, impl=impl)
     env_cfg = env.config
     action = policy.check_action(action)
     run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp, action=action), worlds,
@@ -92,7 +93,7 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     compiled, compile_s = compile_fn(run, None, jax.random.PRNGKey(seed))
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
-    return {"variant": env_cfg.variant, "worlds": worlds, "action": action,
+    return {"variant": env_cfg.variant, "impl": env_cfg.impl, "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
             "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),
@@ -100,20 +101,28 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
             "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
 
 
-def policy_env(env_cls, policy, variant: str | None, model_dir=None, **kw):
-    """The env a policy export was trained in (its saved EnvConfig), `variant` swapped in."""
+def policy_env(env_cls, policy, variant: str | None, model_dir=None, impl: str | None = None,
+               **kw):
+    """The env a policy export was trained in (its saved EnvConfig), `variant` swapped in, on
+    `impl`: None (or "auto") is this machine's backend (`backend.default_impl`: MuJoCo C on a
+    CPU, so a GPU policy is not evaluated with MuJoCo Warp or MJX's JAX backend there, which are
+    10 times slower on a CPU); "trained" keeps the policy's own. The policy does not depend on
+    the backend: every backend steps the model as MuJoCo C does (docs/model.md)."""
     import dataclasses
 
     from mjxfoot import config_io
     from mjxfoot.envs.config import EnvConfig
-    from mjxfoot.model.backend import warp_installed
+    from mjxfoot.model.backend import check_impl, default_impl, warp_installed
 
     env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
     if variant:
         env_cfg = dataclasses.replace(env_cfg, variant=variant)
-    if env_cfg.impl == "warp" and not warp_installed():  # the policy does not depend on the
-        env_cfg = dataclasses.replace(env_cfg, impl="jax")  # backend; both match MuJoCo C
-    env = env_cls(env_cfg, model_dir, **kw)
+    if impl in (None, "auto"):
+        impl = default_impl()
+    elif impl == "trained":
+        impl = "jax" if env_cfg.impl == "warp" and not warp_installed() else env_cfg.impl
+    check_impl(impl)
+    env = env_cls(dataclasses.replace(env_cfg, impl=impl), model_dir, **kw)
     if env.obs_size != policy.obs_size:
         raise ValueError(f"policy observes {policy.obs_size} values, the env {env.obs_size}")
     return env
