@@ -5,6 +5,7 @@ compiled functions in-process)."""
 import dataclasses
 import json
 import re
+import shutil
 
 import jax
 import numpy as np
@@ -297,3 +298,24 @@ def test_a_resumed_run_compiles_to_the_fresh_runs_program(ppo_runs, model_dir):
         return re.sub(r"call_id = \d+", "call_id = N", text)
 
     assert program(fresh) == program(resumed)
+
+
+def test_a_run_resumes_on_another_backend(ppo_runs, model_dir):
+    """A GPU run goes on with MuJoCo C on a CPU (or back): the learner exactly, the worlds
+    afresh (another backend's env state is another pytree), at phases of their own."""
+    tmp, _, _ = ppo_runs
+    shutil.copytree(tmp / "part", tmp / "moved")
+    same = loop.prepare(_cfg("ppo"), tmp / "moved", resume=True, model_dir=model_dir)
+    cfg = resolve(saved=config_io.load_json(tmp / "moved" / "config.json"),
+                  overrides=("env.impl=c",), resumable=loop.RESUMABLE_OVERRIDES)
+    moved = loop.prepare(cfg, tmp / "moved", resume=True, model_dir=model_dir)
+    assert _same(moved.ts, same.ts) and moved.env_steps == same.env_steps > 0
+    assert hasattr(moved.env_state.data, "state")  # MuJoCo C's worlds
+    first_reset = jax.jit(lambda k: wrappers.batch_reset(moved.env, k, PPO_TINY.worlds))(
+        jax.random.split(jax.random.PRNGKey(cfg.seed))[1])
+    assert not np.array_equal(first_reset.data.qpos, moved.env_state.data.qpos)
+    loop.train(moved, max_iterations=1, progress=False)
+    again = loop.prepare(cfg, tmp / "moved", resume=True, model_dir=model_dir)
+    assert _same(again.ts, moved.ts)  # from here on it resumes exactly, on its new backend
+    np.testing.assert_array_equal(again.env_state.data.state, moved.env_state.data.state)
+    assert again.checkpointer.meta()["config"]["env"]["impl"] == "c"

@@ -92,6 +92,26 @@ class Checkpointer:
         return (state["learner"], env_from_saved(template_env, state["env"]), state["loop"],
                 out["meta"])
 
+    def restore_learner(self, template_learner, template_loop: dict,
+                        step: int | None = None):
+        """(learner state, loop counters) shaped like the templates, the env state left on
+        disk: a run resumed on another physics backend, whose env state is another pytree."""
+        step = self._step(step)
+        target = {"learner": template_learner, "loop": template_loop}
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, target)
+        args = ocp.args.PyTreeRestore(
+            abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
+            partial_restore=True)
+        try:
+            out = ocp.PyTreeCheckpointer().restore(self.directory / str(step) / "state",
+                                                   args=args)
+        except Exception as e:
+            raise CheckpointError(
+                f"{self.directory}/{step}: does not fit this run's learner "
+                f"({type(e).__name__}: {str(e)[:300]}); resume with the config saved in the run "
+                "folder, or start a new --run-dir") from e
+        return out["learner"], out["loop"]
+
     def raw_learner(self, step: int | None = None) -> dict:
         """The learner state as saved (nested dicts of NumPy arrays), for warm starts across
         configs. As NumPy, not as device arrays: a checkpoint keeps its arrays' shardings, and

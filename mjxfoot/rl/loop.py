@@ -36,7 +36,10 @@ from mjxfoot.rl.sac import SAC
 REPO = Path(__file__).resolve().parents[2]
 # What a resumed run may change; anything else would make it a different run.
 RESUMABLE_OVERRIDES = ("total_steps", "checkpoint_every_s", "keep_checkpoints", "eval_every",
-                       "eval_worlds", "log_every", "devices")
+                       "eval_worlds", "log_every", "devices", "env.impl")
+"""`env.impl` too: the physics backend is the machine's choice, not the run's (a GPU run goes on
+with MuJoCo C on a CPU, or a CPU run with MuJoCo Warp on a GPU); the learner resumes exactly and
+the worlds are reset, as their state is another backend's pytree."""
 
 
 def code_version() -> str:
@@ -137,9 +140,14 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run.ts = learner.init(key_learner)
     worlds = cfg.learner_config.worlds
     # jitted: eager MJX dispatch op by op takes minutes; compiled it is seconds (and cached)
-    run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
+    reset = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))
+    run.env_state = reset(key_env)
     if resume:
         _restore(run, saved_meta)
+        if _saved_impl(saved_meta) != cfg.env.impl:
+            # another backend's env state is another pytree (MuJoCo C's CData against MJX's
+            # Data): the worlds start afresh, at phases the run's first reset did not draw
+            run.env_state = reset(jax.random.fold_in(key_env, int(run.ts.iteration)))
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
@@ -205,12 +213,20 @@ def _restore(run: Run, saved: dict) -> None:
                 f"{ours[key]!r}; resume with the run's own config.json")
     fresh_replay = getattr(run.ts, "replay", None)
     template = _saved_learner(run, run.ts)
-    ts, env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
-                                                         _loop_template())
+    if _saved_impl(saved) == run.cfg.env.impl:
+        ts, run.env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
+                                                              _loop_template())
+    else:  # the learner resumes exactly; `prepare` resets the worlds
+        ts, loop = run.checkpointer.restore_learner(template, _loop_template())
     if _drops_replay(run):
         ts = ts.replace(replay=fresh_replay)
-    run.ts, run.env_state = ts, env_state
+    run.ts = ts
     run.env_steps, run.wall_s = int(loop["env_steps"]), float(loop["wall_s"])
+
+
+def _saved_impl(saved_meta: dict) -> str:
+    """The physics backend the checkpoint's env state was stepped with."""
+    return saved_meta.get("config", {}).get("env", {}).get("impl", "jax")
 
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
