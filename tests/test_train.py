@@ -165,6 +165,9 @@ def test_config_overrides_and_errors():
                    resumable=loop.RESUMABLE_OVERRIDES).total_steps == 5
     with pytest.raises(config_io.ConfigError, match="would change the run"):
         resolve(saved=saved, overrides=("sac.batch_size=8",), resumable=("total_steps",))
+    moved = resolve(saved={**saved, "env": {**saved["env"], "impl": "jax"}},
+                    overrides=("env.impl=auto",), resumable=loop.RESUMABLE_OVERRIDES)
+    assert moved.env.impl == default_impl()  # this machine's backend, saved by its name
 
 
 def test_policy_env_picks_the_backend(ppo_runs):

@@ -21,7 +21,10 @@ class EnvConfig:
     variant: str = "rigid"
     """'rigid' or 'flex' (flex-native is MuJoCo C only)."""
     impl: str = "jax"
-    """MJX backend: 'jax' (MJX's JAX backend) or 'warp' (MuJoCo Warp; `mjxfoot.model.backend`)."""
+    """Physics backend: 'jax' (MJX's JAX backend), 'warp' (MuJoCo Warp) or 'c' (MuJoCo C through
+    a host callback; `mjxfoot.model.backend`). The presets take this machine's
+    (`backend.default_impl`), as does 'auto' given to `rl.config.resolve` (`--set
+    env.impl=auto`)."""
     clip: str = "models/clips/opensim_walk_cycle.npz"
     """Reference clip (the clip format of mjxfoot.retarget.clip); it loops."""
     ground_reference: bool = True

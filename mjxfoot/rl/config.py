@@ -97,5 +97,9 @@ def resolve(preset: str = "paper", variant: str | None = None, learner: str | No
             cfg = dataclasses.replace(cfg, learner=learner)
     for o in overrides:
         cfg = config_io.override(cfg, o)
+    if cfg.env.impl == "auto":  # saved as the backend it stands for: a resume compares them
+        from mjxfoot.model.backend import default_impl
+
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, impl=default_impl()))
     cfg.learner_config  # noqa: B018 (validates the learner name)
     return cfg
