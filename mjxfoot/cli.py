@@ -245,8 +245,9 @@ def cmd_train(args) -> dict:
         import jax
 
         args.preset = "paper" if jax.default_backend() == "gpu" else "tiny"
-        print(f"mjxfoot train: preset {args.preset} ({jax.default_backend()} backend)",
-              file=sys.stderr)
+        if not args.resume:  # a resumed run keeps its own config.json
+            print(f"mjxfoot train: preset {args.preset} ({jax.default_backend()} backend)",
+                  file=sys.stderr)
     run_dir = Path(args.run_dir or f"runs/{args.stage}-{args.learner or 'ppo'}-{args.preset}")
     saved = config_io.load_json(run_dir / "config.json") if args.resume else None
     cfg = resolve(args.preset, args.stage, args.learner, tuple(args.set), saved,
