@@ -26,7 +26,8 @@ def _speed(clip, loop):
     return (x[-1] - x[0] + step) / (clip.duration + (1 / clip.fps if loop else 0.0))
 
 
-@pytest.mark.parametrize("name", ["msgym_walk", "opensim_walk", "opensim_walk_cycle"])
+@pytest.mark.parametrize("name", ["msgym_walk", "opensim_walk", "opensim_walk_cycle",
+                                  "rigid_policy"])
 def test_clip_loads_and_is_in_range(built, joint_names, name):
     clip = load_clip(CLIPS / f"{name}.npz", joint_names)
     m = built["rigid"].model

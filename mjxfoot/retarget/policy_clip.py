@@ -71,6 +71,7 @@ def clip_from_rollout(traj: dict, env, settle_s: float = 1.0,
             "before falls): record more --episodes or --steps, or a policy that falls less")
     ramp = speed * np.arange(frames) / frames * period
     qc[:, f] = qc[:, f] - qc[0, f] + ramp + float(ref.qpos[0, f])
+    qc = _into_range(qc, env.built.model, env.skeletal_names)
     alive = np.asarray(traj["alive"])
     stats = {"states_used": int(weight.sum()), "cycles_covered": float(weight.sum() * ctrl_dt /
                                                                     period),
@@ -79,6 +80,18 @@ def clip_from_rollout(traj: dict, env, settle_s: float = 1.0,
     clip = Clip(qpos=qc, qvel=vc, joint_names=tuple(env.skeletal_names), fps=1.0 / ref.dt,
                 source=source)
     return clip, stats
+
+
+def _into_range(q, model, names) -> np.ndarray:
+    """Limited joints put back into their range: MuJoCo's soft limits let a joint pass its
+    range by the constraint's give (stage 1's rollouts did, by up to a few degrees), and a clip
+    is a pose to start episodes from, as the retargeted clips are (clipped into range)."""
+    q = np.array(q)
+    for i, name in enumerate(names):
+        j = model.joint(name).id
+        if model.jnt_limited[j]:
+            q[:, i] = np.clip(q[:, i], *model.jnt_range[j])
+    return q
 
 
 def record_policy_clip(policy, variant: str | None = None, episodes: int = 64,
