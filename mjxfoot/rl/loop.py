@@ -139,15 +139,14 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     key_learner, key_env = jax.random.split(jax.random.PRNGKey(cfg.seed))
     run.ts = learner.init(key_learner)
     worlds = cfg.learner_config.worlds
+    if resume and _saved_impl(saved_meta) != cfg.env.impl:
+        # another backend's env state is another pytree (MuJoCo C's CData against MJX's Data):
+        # the worlds start afresh, at phases the run's first reset did not draw
+        key_env = jax.random.fold_in(key_env, checkpointer.latest_step())
     # jitted: eager MJX dispatch op by op takes minutes; compiled it is seconds (and cached)
-    reset = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))
-    run.env_state = reset(key_env)
+    run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
     if resume:
         _restore(run, saved_meta)
-        if _saved_impl(saved_meta) != cfg.env.impl:
-            # another backend's env state is another pytree (MuJoCo C's CData against MJX's
-            # Data): the worlds start afresh, at phases the run's first reset did not draw
-            run.env_state = reset(jax.random.fold_in(key_env, int(run.ts.iteration)))
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
@@ -216,7 +215,7 @@ def _restore(run: Run, saved: dict) -> None:
     if _saved_impl(saved) == run.cfg.env.impl:
         ts, run.env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
                                                               _loop_template())
-    else:  # the learner resumes exactly; `prepare` resets the worlds
+    else:  # the learner resumes exactly; the worlds keep `prepare`'s fresh reset
         ts, loop = run.checkpointer.restore_learner(template, _loop_template())
     if _drops_replay(run):
         ts = ts.replace(replay=fresh_replay)
