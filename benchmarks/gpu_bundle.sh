@@ -8,7 +8,10 @@
 # second (carry [".devpack2"], while warm) adds MuJoCo Warp; benchmarks/gpu_env.sh unpacks them.
 # Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/)
 set -euo pipefail
-limit=$(( 61 * 1024 * 1024 ))  # a part's budget: the carry limit (64 MiB) less the working tree
+# a part's budget: the carry limit (64 MiB) less the working tree (tracked and untracked files
+# that git does not ignore, which travel with every call) and 1 MiB to spare for later commits
+tree=$(git ls-files -z --cached --others --exclude-standard | du -cb --files0-from=- | tail -1 | cut -f1)
+limit=$(( (63 * 1024 * 1024) - tree ))
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
 python3 -m pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 \

@@ -5,6 +5,7 @@
 # benchmarks/gpu_bundle.sh in the machine's first two calls, then [".devruns"]); on the device:
 #   NAME=rigid-ppo STAGE=rigid LEARNER=ppo CALL_S=570 bash benchmarks/gpu_train.sh
 #   NAME=flex-ppo STAGE=flex LEARNER=ppo INIT=rigid-ppo CALL_S=570 bash benchmarks/gpu_train.sh
+# (INIT: a run kept in .devruns, or a policy export in the tree: INIT=models/policies/X.npz)
 # It unpacks .devruns/NAME.tar.gz if there (then --resume), trains until the call's budget is
 # spent (CALL_S, the seconds the device call was given, default 570: the time already taken by
 # unpacking and a margin for the last evaluation, checkpoint and pack come off it; MINUTES caps
@@ -33,7 +34,9 @@ elif [ -f ".devruns/$NAME.tar.gz" ]; then
 else
   # NEW: config overrides of a new run (a resumed run keeps its config.json)
   read -ra new <<< "${NEW:-}"; args+=("${new[@]}")
-  if [ -n "${INIT:-}" ]; then
+  if [[ "${INIT:-}" == *.npz ]]; then  # a policy export in the tree (models/policies/...)
+    args+=(--init-from "$INIT")
+  elif [ -n "${INIT:-}" ]; then
     held "$INIT" || tar xzf ".devruns/$INIT.tar.gz" -C /tmp/runs
     args+=(--init-from "/tmp/runs/$INIT")
   fi

@@ -462,7 +462,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--run-dir", default=None, help="default runs/<stage>-<learner>-<preset>")
     s.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     s.add_argument("--init-from", default=None,
-                   help="stage 2: start from this stage-1 run folder's latest checkpoint")
+                   help="stage 2: start from this stage-1 run folder's latest checkpoint, or from "
+                        "a policy export (.npz: actor and normalizer; the critic starts fresh, "
+                        "see ppo.critic_warmup_iterations)")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set ppo.worlds=2048 (repeatable)")
     s.add_argument("--max-minutes", type=float, default=None,

@@ -142,6 +142,33 @@ def test_warm_start_carries_networks_and_schedule(ppo_runs, model_dir):
         tmp / "whole" / "dynsyn.json").read_text()
 
 
+def test_warm_start_from_a_policy_export_fits_the_critic_first(ppo_runs, model_dir):
+    """A shipped policy has no critic: stage 2 takes its actor and normalizer, and in the
+    critic's warm-up iterations the actor is held exactly while the critic learns."""
+    tmp, whole, _ = ppo_runs
+    cfg = _cfg("ppo")
+    cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, critic_warmup_iterations=1))
+    stage2 = loop.prepare(cfg, tmp / "from_export", init_from=tmp / "whole" / "policy.npz",
+                          model_dir=model_dir)
+    assert _same(stage2.ts.actor, whole.ts.actor)
+    assert not _same(stage2.ts.critic, whole.ts.critic)  # fresh
+    np.testing.assert_allclose(stage2.ts.norm.mean, whole.ts.norm.mean, rtol=1e-6)
+    assert float(stage2.ts.norm.count) == whole.env_steps
+    assert float(stage2.learner.amplitude(stage2.ts)) == pytest.approx(
+        float(whole.learner.amplitude(whole.ts)))
+    assert json.loads((tmp / "from_export" / "dynsyn.json").read_text())["group_of"] == \
+        whole.grouping.group_of.tolist()
+    critic0 = stage2.ts.critic
+    loop.train(stage2, max_iterations=1, progress=False)
+    assert _same(stage2.ts.actor, whole.ts.actor) and not _same(stage2.ts.critic, critic0)
+    loop.train(stage2, max_iterations=1, progress=False)
+    assert not _same(stage2.ts.actor, whole.ts.actor)
+    other = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, actor_hidden=(16, 16)))
+    with pytest.raises(CheckpointError, match="network sizes"):
+        loop.prepare(other, tmp / "bad_export", init_from=tmp / "whole" / "policy.npz",
+                     model_dir=model_dir)
+
+
 def test_sac_resume_gives_the_same_next_update(model_dir, tmp_path):
     whole, resumed = _killed_and_resumed(_cfg("sac"), tmp_path, model_dir, first=1)
     assert _same(whole.ts, resumed.ts)  # including the replay buffer and target networks

@@ -24,6 +24,7 @@ from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
+from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl import dynsyn, sharding
 from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
 from mjxfoot.rl.config import TrainConfig
@@ -147,6 +148,8 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
     if resume:
         _restore(run, saved_meta)
+    elif _is_export(init_from):
+        run.ts = _warm_start_export(run, init_from, init_meta)
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
@@ -161,7 +164,15 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     return run
 
 
+def _is_export(init_from) -> bool:
+    """`--init-from` names a policy export (`policy.npz`, a shipped `models/policies/*.npz`)
+    rather than a stage-1 run folder."""
+    return init_from is not None and Path(init_from).suffix == ".npz"
+
+
 def _init_meta(init_from) -> dict:
+    if _is_export(init_from):
+        return NumpyPolicy.load(init_from).meta
     ckpt = Checkpointer(Path(init_from) / "checkpoints")
     return ckpt.meta()
 
@@ -174,12 +185,33 @@ def _grouping(cfg, env, run_dir: Path, init_from) -> dynsyn.Grouping | None:
     if path.exists():
         return dynsyn.Grouping.load(path)
     source = Path(init_from) / "dynsyn.json" if init_from else None
-    if source is not None and source.exists():
+    if _is_export(init_from):
+        names = tuple(env.built.model.actuator(i).name for i in range(env.built.model.nu))
+        grouping = _export_grouping(NumpyPolicy.load(init_from), init_from, names)
+    elif source is not None and source.exists():
         grouping = dynsyn.Grouping.load(source)
     else:
         grouping = dynsyn.grouping_for(env.built, cfg.dynsyn)
     grouping.save(path)
     return grouping
+
+
+def _export_grouping(policy: NumpyPolicy, init_from, names: tuple[str, ...]) -> dynsyn.Grouping:
+    """The export's muscle groups (its actor's outputs are tied to them): the shipped grouping
+    of its variant where that is the one, else one made from the export's group indices (their
+    medoids unknown: each group's first muscle stands in)."""
+    if policy.group_of is None:
+        raise CheckpointError(f"--init-from {init_from}: a policy without DynSyn groups; train "
+                              "stage 2 with --set dynsyn.enabled=false")
+    group_of = np.asarray(policy.group_of, np.int32)
+    variant = policy.meta.get("variant", "")
+    shipped = dynsyn.SHIPPED_DIR / dynsyn.GROUPING_FILE.format(variant=variant)
+    if shipped.exists():
+        grouping = dynsyn.Grouping.load(shipped)
+        if np.array_equal(grouping.group_of, group_of) and grouping.muscle_names == names:
+            return grouping
+    medoids = np.asarray([int(np.flatnonzero(group_of == g)[0]) for g in range(policy.groups)])
+    return dynsyn.Grouping(group_of, medoids, names, variant, 0.0, {"from": str(init_from)})
 
 
 def _action_map(cfg, grouping, init_steps: int):
@@ -228,15 +260,41 @@ def _saved_impl(saved_meta: dict) -> str:
     return saved_meta.get("config", {}).get("env", {}).get("impl", "jax")
 
 
-def _warm_start(run: Run, init_from: Path, init_meta: dict):
-    """Stage 2: networks and normalizer (and PPO's adapted learning rate) from stage 1; fresh
-    optimizer, counters and buffer."""
+def _check_fits(run: Run, init_from, init_meta: dict) -> None:
     ours = run.meta()
     for key in ("learner", "obs_size", "latent_size"):
         if init_meta.get(key) != ours[key]:
             raise CheckpointError(
                 f"--init-from {init_from}: stage-1 run has {key}={init_meta.get(key)!r}, this run "
                 f"{ours[key]!r}; use the same learner and DynSyn settings in both stages")
+
+
+def _warm_start_export(run: Run, init_from, init_meta: dict):
+    """Stage 2 from a policy export: the actor and normalizer; the critic (PPO) or Q functions
+    (SAC) start fresh, as the export has none (`ppo.critic_warmup_iterations` fits the critic
+    before the actor moves). The normalizer's count is stage 1's steps, as from a run folder."""
+    _check_fits(run, init_from, init_meta)
+    policy = NumpyPolicy.load(init_from)
+    ts = run.ts
+    dense = {f"Dense_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(policy.layers)}
+    raw = {"params": {"MLP_0": dense}}
+    if run.learner.name == "ppo":
+        raw["params"]["log_std"] = policy.log_std
+    try:
+        actor = _like(ts.actor, raw)
+    except ValueError as e:
+        raise CheckpointError(f"--init-from {init_from}: the actor does not fit this run's "
+                              f"({e}); use the same network sizes in both stages") from e
+    count = jnp.asarray(float(init_meta.get("env_steps", 1)), ts.norm.count.dtype)
+    norm = ts.norm.replace(mean=jnp.asarray(policy.mean, ts.norm.mean.dtype),
+                           var=jnp.asarray(policy.var, ts.norm.var.dtype), count=count)
+    return ts.replace(actor=actor, norm=norm)
+
+
+def _warm_start(run: Run, init_from: Path, init_meta: dict):
+    """Stage 2: networks and normalizer (and PPO's adapted learning rate) from stage 1; fresh
+    optimizer, counters and buffer."""
+    _check_fits(run, init_from, init_meta)
     raw = Checkpointer(init_from / "checkpoints").raw_learner()
     ts = run.ts
     try:

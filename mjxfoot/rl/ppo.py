@@ -46,6 +46,10 @@ class PPOConfig:
     -0.5 is +-0.3 of excitation per group)."""
     init_excitation: float = 0.5
     """Every muscle's excitation under the initial policy's mean action (0.5: a zero latent)."""
+    critic_warmup_iterations: int = 0
+    """Iterations at the start of the run in which only the critic learns (the actor's gradient
+    is zeroed, so Adam leaves it exactly as it was): a warm start from a policy export has a
+    trained actor and a fresh critic, whose first advantages would be noise."""
     desired_kl: float = 0.0
     """Adaptive learning rate (0: fixed). Before each minibatch step the learning rate is divided
     by 1.5 when the policy's KL from the rollout's passed 2x this, multiplied by 1.5 when under
@@ -216,11 +220,13 @@ class PPO:
         grad_fn = jax.value_and_grad(self.loss, has_aux=True)
 
         lr = self.hp(ts, "learning_rate")
+        actor_on = (ts.iteration >= cfg.critic_warmup_iterations).astype(jnp.float32)
 
         def minibatch(carry, idx):
             params, opt_state, lr_scale = carry
             batch, adv, tgt = jax.tree.map(lambda x: x[idx], flat)
             (_, metrics), grads = grad_fn(params, ts, batch, adv, tgt)
+            grads = (jax.tree.map(lambda g: g * actor_on, grads[0]), grads[1])
             lr_scale = adapt_lr_scale(lr_scale, metrics["train/approx_kl"], cfg.desired_kl, lr)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             updates = jax.tree.map(lambda u: u * lr_scale, scale_updates(updates, ts,
