@@ -22,14 +22,13 @@ import math
 import os
 import warnings
 import zipfile
-from pathlib import Path
 
 import numpy as np
 
 from mjxfoot.errors import MjxfootError
+from mjxfoot.paths import in_checkout
 
 FORMAT = "mjxfoot-policy-1"
-CHECKOUT = Path(__file__).resolve().parents[1]  # where models/policies/ ships
 NORM_CLIP = 10.0  # mjxfoot.rl.normalize.RunningNorm's clip
 NORM_EPS = 1e-8
 
@@ -141,9 +140,7 @@ class NumpyPolicy:
         """A policy export or a run folder. A relative path not found from the working directory
         is looked up in the checkout, so the shipped policies (`models/policies/...`) load from
         anywhere (a notebook, another folder)."""
-        path = Path(path)
-        if not path.exists() and not path.is_absolute() and (CHECKOUT / path).exists():
-            path = CHECKOUT / path
+        path = in_checkout(path)
         if path.is_dir():
             path = path / "policy.npz"
         try:

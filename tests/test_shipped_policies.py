@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from mjxfoot.policy import CHECKOUT, NumpyPolicy
+from mjxfoot.paths import CHECKOUT
+from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl.evaluate import evaluate_policy
 
 STAGE1 = "models/policies/stage1_rigid.npz"

@@ -25,11 +25,12 @@ from mjxfoot.model import musculoskeletal as ms
 from mjxfoot.model.flex_mjx import add_mjx_foot
 from mjxfoot.model.flex_native import add_native_foot
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
+from mjxfoot.paths import MODELS
 
 VARIANTS = ("rigid", "flex", "flex-native")
 MJX_VARIANTS = ("rigid", "flex")
 """What MJX simulates: `flex-native` is MuJoCo C only (MJX has no flex)."""
-MESH_DIR = ms.REPO_ROOT / "models"
+MESH_DIR = MODELS
 FOOT_MESH_FILE = "foot_{side}.obj"
 
 

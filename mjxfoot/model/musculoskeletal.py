@@ -15,9 +15,9 @@ import mujoco
 
 from mjxfoot import constants as c
 from mjxfoot.errors import ModelFormatError, ModelNotFoundError
+from mjxfoot.paths import CHECKOUT
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SHARED_MODEL_DIR = REPO_ROOT.parent / "shared" / "models" / "ms-human-700"
+SHARED_MODEL_DIR = CHECKOUT.parent / "shared" / "models" / "ms-human-700"
 
 _HOW_TO_GET = (
     f"pass --model-dir, set {c.MODEL_DIR_ENV}=/path/to/ms-human-700, "

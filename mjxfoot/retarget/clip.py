@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mjxfoot.errors import MjxfootError
+from mjxfoot.paths import in_checkout
 
 CLIP_FPS = 100.0
 _REQUIRED = ("qpos", "qvel", "joint_names", "fps", "source")
@@ -67,11 +68,7 @@ def load_clip(path: str | os.PathLike, joint_names: list[str] | None = None) -> 
     """Read and validate a clip; with `joint_names` (a model's), also check every joint exists.
     A relative path not found from the working directory is looked up in the checkout, so the
     shipped clips (models/clips/...) work from anywhere (a notebook, another folder)."""
-    path = Path(path)
-    if not path.is_file() and not path.is_absolute():
-        from mjxfoot.model.musculoskeletal import REPO_ROOT
-
-        path = REPO_ROOT / path if (REPO_ROOT / path).is_file() else path
+    path = in_checkout(path)
     if not path.is_file():
         raise ClipFormatError(f"clip not found: {path}; make one with `mjxfoot retarget`")
     try:

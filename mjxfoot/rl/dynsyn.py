@@ -30,10 +30,11 @@ from flax import struct
 from mjxfoot.config_io import save_json
 from mjxfoot.constants import ROOT_JOINTS
 from mjxfoot.errors import ModelFormatError
+from mjxfoot.paths import MODELS
 from mjxfoot.policy import deterministic_action, grouped_action
 
 GROUPING_FILE = "dynsyn_{variant}.json"
-SHIPPED_DIR = Path(__file__).resolve().parents[2] / "models" / "dynsyn"
+SHIPPED_DIR = MODELS / "dynsyn"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -24,6 +24,7 @@ from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
+from mjxfoot.paths import CHECKOUT
 from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl import dynsyn, sharding
 from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
@@ -34,7 +35,6 @@ from mjxfoot.rl.logger import MetricsLogger
 from mjxfoot.rl.ppo import PPO
 from mjxfoot.rl.sac import SAC
 
-REPO = Path(__file__).resolve().parents[2]
 # What a resumed run may change; anything else would make it a different run.
 RESUMABLE_OVERRIDES = ("total_steps", "checkpoint_every_s", "keep_checkpoints", "eval_every",
                        "eval_worlds", "log_every", "devices", "env.impl")
@@ -45,7 +45,7 @@ the worlds are reset, as their state is another backend's pytree."""
 
 def code_version() -> str:
     try:
-        out = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
+        out = subprocess.run(["git", "-C", str(CHECKOUT), "describe", "--always", "--dirty"],
                              capture_output=True, text=True, timeout=10)
         if out.returncode == 0:
             return out.stdout.strip()
