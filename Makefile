@@ -10,6 +10,9 @@ PRESET ?= auto
 LEARNER ?= ppo
 RUNS ?= runs
 ARGS ?=
+# Stage 2 starts from INIT: the stage-1 run folder, or a policy export such as
+# models/policies/stage1_rigid.npz (add ARGS="--set ppo.critic_warmup_iterations=5": fresh critic)
+INIT ?= $(RUNS)/rigid
 
 # Analysis: POLICY a policy.npz, a run folder or `reference` (clip playback); VARIANTS side by side.
 POLICY ?= $(RUNS)/flex
@@ -39,7 +42,7 @@ train-rigid:
 
 train-flex:
 	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
-		--run-dir $(RUNS)/flex --init-from $(RUNS)/rigid $(ARGS)
+		--run-dir $(RUNS)/flex --init-from $(INIT) $(ARGS)
 
 train-flex-scratch:
 	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
