@@ -6,7 +6,11 @@
 #                          (warp's CUDA library alone is 81 MB compressed)
 # So the machine's first call (carry [".devpack1"]) can already run JAX-backend work, and the
 # second (carry [".devpack2"], while warm) adds MuJoCo Warp; benchmarks/gpu_env.sh unpacks them.
-# Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/)
+# Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/;
+# in a fresh checkout, about 4 minutes in all:
+#   ../shared/tools/device-wheels.sh tqdm tensorboardX
+#   mkdir -p .devshared/models && cp -r ../shared/models/ms-human-700 .devshared/models/
+#   for p in /.whl/ /.devshared/ /.devruns/; do echo $p >> .git/info/exclude; done)
 set -euo pipefail
 # a part's budget: the carry limit (64 MiB) less the working tree (tracked and untracked files
 # that git does not ignore, which travel with every call) and 1 MiB to spare for later commits
