@@ -283,8 +283,10 @@ def _warm_start_export(run: Run, init_from, init_meta: dict):
     try:
         actor = _like(ts.actor, raw)
     except ValueError as e:
+        hidden = ",".join(str(k.shape[1]) for k, _ in policy.layers[:-1])
         raise CheckpointError(f"--init-from {init_from}: the actor does not fit this run's "
-                              f"({e}); use the same network sizes in both stages") from e
+                              f"({e}); use the same network sizes in both stages: --set "
+                              f"{run.learner.name}.actor_hidden={hidden}") from e
     count = jnp.asarray(float(init_meta.get("env_steps", 1)), ts.norm.count.dtype)
     norm = ts.norm.replace(mean=jnp.asarray(policy.mean, ts.norm.mean.dtype),
                            var=jnp.asarray(policy.var, ts.norm.var.dtype), count=count)
