@@ -125,14 +125,17 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         raise CheckpointError(f"--resume: {ckpt_dir} has no checkpoint to resume from")
     run_dir.mkdir(parents=True, exist_ok=True)
     if resume:  # the run's own record decides; --init-from only matters when a run starts
-        init_from, init_meta = None, None
+        init_from, init_meta, init_policy = None, None, None
         saved_meta = checkpointer.meta()
         init_steps = int(saved_meta.get("init_env_steps", 0))
     else:
-        init_meta = _init_meta(init_from) if init_from else None
+        # a policy export is read once: its meta, grouping and weights
+        init_policy = NumpyPolicy.load(init_from) if _is_export(init_from) else None
+        init_meta = (init_policy.meta if init_policy else
+                     _init_meta(init_from) if init_from else None)
         init_steps = int(init_meta["env_steps"]) if init_meta else 0
     env = ImitationEnv(cfg.env, model_dir=model_dir)
-    grouping = _grouping(cfg, env, run_dir, init_from)
+    grouping = _grouping(cfg, env, run_dir, init_from, init_policy)
     action_map = _action_map(cfg, grouping, init_steps)
     learner, total = make_learner(cfg, env.obs_size, env.action_size, action_map)
     run = Run(cfg, run_dir, env, learner, total, grouping, checkpointer,
@@ -148,8 +151,8 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
     if resume:
         _restore(run, saved_meta)
-    elif _is_export(init_from):
-        run.ts = _warm_start_export(run, init_from, init_meta)
+    elif init_policy is not None:
+        run.ts = _warm_start_export(run, init_from, init_policy)
     elif init_from:
         run.ts = _warm_start(run, Path(init_from), init_meta)
     if mesh.devices.size > 1:  # data-parallel: worlds split, learner replicated
@@ -171,13 +174,12 @@ def _is_export(init_from) -> bool:
 
 
 def _init_meta(init_from) -> dict:
-    if _is_export(init_from):
-        return NumpyPolicy.load(init_from).meta
     ckpt = Checkpointer(Path(init_from) / "checkpoints")
     return ckpt.meta()
 
 
-def _grouping(cfg, env, run_dir: Path, init_from) -> dynsyn.Grouping | None:
+def _grouping(cfg, env, run_dir: Path, init_from,
+              init_policy: NumpyPolicy | None) -> dynsyn.Grouping | None:
     """DynSyn groups: the stage-1 run's (a warm start keeps them), else the variant's."""
     if not cfg.dynsyn.enabled:
         return None
@@ -185,9 +187,9 @@ def _grouping(cfg, env, run_dir: Path, init_from) -> dynsyn.Grouping | None:
     if path.exists():
         return dynsyn.Grouping.load(path)
     source = Path(init_from) / "dynsyn.json" if init_from else None
-    if _is_export(init_from):
+    if init_policy is not None:
         names = tuple(env.built.model.actuator(i).name for i in range(env.built.model.nu))
-        grouping = _export_grouping(NumpyPolicy.load(init_from), init_from, names)
+        grouping = _export_grouping(init_policy, init_from, names)
     elif source is not None and source.exists():
         grouping = dynsyn.Grouping.load(source)
     else:
@@ -269,12 +271,11 @@ def _check_fits(run: Run, init_from, init_meta: dict) -> None:
                 f"{ours[key]!r}; use the same learner and DynSyn settings in both stages")
 
 
-def _warm_start_export(run: Run, init_from, init_meta: dict):
+def _warm_start_export(run: Run, init_from, policy: NumpyPolicy):
     """Stage 2 from a policy export: the actor and normalizer; the critic (PPO) or Q functions
     (SAC) start fresh, as the export has none (`ppo.critic_warmup_iterations` fits the critic
     before the actor moves). The normalizer's count is stage 1's steps, as from a run folder."""
-    _check_fits(run, init_from, init_meta)
-    policy = NumpyPolicy.load(init_from)
+    _check_fits(run, init_from, policy.meta)
     ts = run.ts
     dense = {f"Dense_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(policy.layers)}
     raw = {"params": {"MLP_0": dense}}
@@ -287,7 +288,7 @@ def _warm_start_export(run: Run, init_from, init_meta: dict):
         raise CheckpointError(f"--init-from {init_from}: the actor does not fit this run's "
                               f"({e}); use the same network sizes in both stages: --set "
                               f"{run.learner.name}.actor_hidden={hidden}") from e
-    count = jnp.asarray(float(init_meta.get("env_steps", 1)), ts.norm.count.dtype)
+    count = jnp.asarray(float(policy.meta.get("env_steps", 1)), ts.norm.count.dtype)
     norm = ts.norm.replace(mean=jnp.asarray(policy.mean, ts.norm.mean.dtype),
                            var=jnp.asarray(policy.var, ts.norm.var.dtype), count=count)
     return ts.replace(actor=actor, norm=norm)
