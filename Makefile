@@ -11,7 +11,7 @@ LEARNER ?= ppo
 RUNS ?= runs
 ARGS ?=
 # Stage 2 starts from INIT: the stage-1 run folder, or a policy export such as
-# models/policies/stage1_rigid.npz (add ARGS="--set ppo.critic_warmup_iterations=5": fresh critic;
+# models/policies/stage1_rigid.npz (add ARGS="--set ppo.critic_warmup_iterations=5": it has no critic;
 # its networks are the paper preset's: PRESET=paper, or --set ppo.actor_hidden=512,256,256)
 INIT ?= $(RUNS)/rigid
 

@@ -4,7 +4,9 @@
 (`gaussian`: the mean is the action latent, PPO; `squashed`: tanh of the first half, SAC), the
 policy's noise (PPO's `log_std`; SAC's log-std bounds, its std being the actor's second half),
 the DynSyn action map (group of each muscle and the weight amplitude at export) and a JSON `meta`
-string (config, sizes, code version). `NumpyPolicy(obs) -> action in [-1, 1]`, deterministic.
+string (config, sizes, code version); a PPO export also carries its critic and adapted learning
+rate, which only a warm start (`mjxfoot train --init-from`) reads.
+`NumpyPolicy(obs) -> action in [-1, 1]`, deterministic.
 
 The deterministic action is, by default, the **expected** action: the mean over the policy's
 noise of the excitation the env receives (`expected_action`), not the action of the mean latent
@@ -118,6 +120,10 @@ class NumpyPolicy:
         n = int(arrays["layers"])
         self.layers = [(arrays[f"kernel_{i}"], arrays[f"bias_{i}"]) for i in range(n)]
         self.kind = str(arrays["kind"])
+        # PPO's critic (exports since 2026-12-18): only a warm start reads it
+        self.critic_layers = [(arrays[f"critic_kernel_{i}"], arrays[f"critic_bias_{i}"])
+                              for i in range(int(arrays.get("critic_layers", 0)))] or None
+        self.lr_scale = float(arrays["lr_scale"]) if "lr_scale" in arrays else None
         self.group_of = arrays["group_of"] if arrays["group_of"].size else None
         self.groups = int(arrays["groups"])
         self.amplitude = float(arrays["amplitude"])

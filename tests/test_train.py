@@ -143,12 +143,20 @@ def test_warm_start_carries_networks_and_schedule(ppo_runs, model_dir):
 
 
 def test_warm_start_from_a_policy_export_fits_the_critic_first(ppo_runs, model_dir):
-    """A shipped policy has no critic: stage 2 takes its actor and normalizer, and in the
-    critic's warm-up iterations the actor is held exactly while the critic learns."""
+    """A policy export carries PPO's critic (since 2026-12-18): stage 2 takes actor, critic,
+    adapted rate and normalizer. The shipped stage-1 export has no critic: then the critic
+    starts fresh, and in its warm-up iterations the actor is held exactly while it learns."""
     tmp, whole, _ = ppo_runs
     cfg = _cfg("ppo")
     cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, critic_warmup_iterations=1))
-    stage2 = loop.prepare(cfg, tmp / "from_export", init_from=tmp / "whole" / "policy.npz",
+    full = loop.prepare(cfg, tmp / "from_full_export", init_from=tmp / "whole" / "policy.npz",
+                        model_dir=model_dir)
+    assert _same(full.ts.actor, whole.ts.actor) and _same(full.ts.critic, whole.ts.critic)
+    assert float(full.ts.lr_scale) == float(whole.ts.lr_scale)
+    with np.load(tmp / "whole" / "policy.npz") as z:  # an export as shipped for stage 1
+        np.savez(tmp / "actor_only.npz", **{k: z[k] for k in z.files
+                                            if not k.startswith(("critic", "lr_scale"))})
+    stage2 = loop.prepare(cfg, tmp / "from_export", init_from=tmp / "actor_only.npz",
                           model_dir=model_dir)
     assert _same(stage2.ts.actor, whole.ts.actor)
     assert not _same(stage2.ts.critic, whole.ts.critic)  # fresh
@@ -166,6 +174,10 @@ def test_warm_start_from_a_policy_export_fits_the_critic_first(ppo_runs, model_d
     other = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, actor_hidden=(16, 16)))
     with pytest.raises(CheckpointError, match="network sizes"):
         loop.prepare(other, tmp / "bad_export", init_from=tmp / "whole" / "policy.npz",
+                     model_dir=model_dir)
+    other = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, critic_hidden=(16, 16)))
+    with pytest.raises(CheckpointError, match="critic_hidden=32,32"):
+        loop.prepare(other, tmp / "bad_critic", init_from=tmp / "whole" / "policy.npz",
                      model_dir=model_dir)
 
 

@@ -11,15 +11,19 @@ import numpy as np
 from mjxfoot.policy import FORMAT
 
 
-def dense_layers(actor_params: dict) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The actor MLP's (kernel, bias) pairs in order (flax names Dense_0, Dense_1, ...)."""
-    mlp = actor_params["params"]["MLP_0"]
+def dense_layers(params: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+    """An MLP's (kernel, bias) pairs in order (flax names Dense_0, Dense_1, ...): the actor's
+    (under MLP_0) or PPO's critic (the MLP itself)."""
+    mlp = params["params"]
+    mlp = mlp.get("MLP_0", mlp)
     names = sorted(mlp, key=lambda n: int(n.split("_")[1]))
     return [(np.asarray(mlp[n]["kernel"]), np.asarray(mlp[n]["bias"])) for n in names]
 
 
 def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
-    """Normalizer + actor + action map of `ts` into `path` (.npz), written atomically."""
+    """Normalizer + actor + action map of `ts` into `path` (.npz), written atomically. PPO's
+    critic and adapted learning rate ride along (`critic_*`, `lr_scale`; evaluation ignores
+    them), so stage 2 or a later chunk can start from the export alone with a fitted critic."""
     layers = dense_layers(ts.actor)
     amap = learner.action_map
     arrays = {"format": np.array(FORMAT), "meta": np.array(json.dumps(meta, default=str)),
@@ -34,6 +38,12 @@ def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
                                              learner.actor.max_log_std], np.float32)
     else:
         arrays["log_std"] = np.asarray(ts.actor["params"]["log_std"], np.float32)
+        critic = dense_layers(ts.critic)
+        arrays["critic_layers"] = np.array(len(critic))
+        for i, (k, b) in enumerate(critic):
+            arrays[f"critic_kernel_{i}"] = k.astype(np.float32)
+            arrays[f"critic_bias_{i}"] = b.astype(np.float32)
+        arrays["lr_scale"] = np.asarray(ts.lr_scale, np.float32).reshape(())
     for i, (k, b) in enumerate(layers):
         arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = k.astype(np.float32), b.astype(np.float32)
     path = Path(path)

@@ -272,9 +272,10 @@ def _check_fits(run: Run, init_from, init_meta: dict) -> None:
 
 
 def _warm_start_export(run: Run, init_from, policy: NumpyPolicy):
-    """Stage 2 from a policy export: the actor and normalizer; the critic (PPO) or Q functions
-    (SAC) start fresh, as the export has none (`ppo.critic_warmup_iterations` fits the critic
-    before the actor moves). The normalizer's count is stage 1's steps, as from a run folder."""
+    """Stage 2 from a policy export: the actor and normalizer, and PPO's critic and adapted
+    learning rate where the export has them (since 2026-12-18); else the critic (PPO) or Q
+    functions (SAC) start fresh (`ppo.critic_warmup_iterations` fits the critic before the actor
+    moves). The normalizer's count is stage 1's steps, as from a run folder."""
     _check_fits(run, init_from, policy.meta)
     ts = run.ts
     dense = {f"Dense_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(policy.layers)}
@@ -291,7 +292,20 @@ def _warm_start_export(run: Run, init_from, policy: NumpyPolicy):
     count = jnp.asarray(float(policy.meta.get("env_steps", 1)), ts.norm.count.dtype)
     norm = ts.norm.replace(mean=jnp.asarray(policy.mean, ts.norm.mean.dtype),
                            var=jnp.asarray(policy.var, ts.norm.var.dtype), count=count)
-    return ts.replace(actor=actor, norm=norm)
+    keep = {"actor": actor, "norm": norm}
+    if run.learner.name == "ppo" and policy.critic_layers is not None:
+        dense = {f"Dense_{i}": {"kernel": k, "bias": b}
+                 for i, (k, b) in enumerate(policy.critic_layers)}
+        try:
+            keep["critic"] = _like(ts.critic, {"params": dense})
+        except ValueError as e:
+            hidden = ",".join(str(k.shape[1]) for k, _ in policy.critic_layers[:-1])
+            raise CheckpointError(f"--init-from {init_from}: the critic does not fit this "
+                                  f"run's ({e}); use the same network sizes in both stages: "
+                                  f"--set ppo.critic_hidden={hidden}") from e
+        if policy.lr_scale is not None:
+            keep["lr_scale"] = jnp.asarray(policy.lr_scale, jnp.float32).reshape(())
+    return ts.replace(**keep)
 
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
