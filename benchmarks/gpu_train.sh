@@ -45,7 +45,9 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.t
 # Watchdog: a new process on a warm persistent cache once hung before its first iteration on
 # an H100 (2026-12-15, no output, cause unknown). If the run logs no metrics line within FIRST_S
 # seconds (its first comes once the programs are compiled), dump every thread's stack
-# (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache.
+# (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache. FIRST_S defaults to
+# 240 s for rigid and 480 s for flex: on a fresh machine Warp builds flex's CUDA kernels before the
+# first iteration, and its tiled Cholesky for 170 DoFs alone took over 125 s (2026-12-16).
 lines() { cat "/tmp/runs/$NAME/metrics.jsonl" 2>/dev/null | wc -l; }
 # The run as it stands into $OUT/NAME/NAME.tgz.0, .1, ... (a checkpoint of 4,096 worlds is over
 # the 16 MiB a returned file may hold; here: cat NAME/NAME.tgz.* > .devruns/NAME.tar.gz). Written
@@ -75,7 +77,7 @@ train() {
   while kill -0 $pid 2>/dev/null; do
     sleep 5; t=$((t + 5))
     if [ "$(lines)" -gt "$n0" ] || ! kill -0 $pid 2>/dev/null; then wait $pid; return $?; fi
-    if [ $t -ge "${FIRST_S:-240}" ]; then
+    if [ $t -ge "${FIRST_S:-$([ "$STAGE" = flex ] && echo 480 || echo 240)}" ]; then
       echo "watchdog: no iteration after ${t}s, stacks in the log"; kill -ABRT $pid; wait $pid
       return 124
     fi
