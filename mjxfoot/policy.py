@@ -109,6 +109,12 @@ def _erf(xp):
     return erf
 
 
+def dense_arrays(arrays: dict, prefix: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """An export's MLP: (`PREFIXkernel_i`, `PREFIXbias_i`) for i < `PREFIXlayers`."""
+    n = int(arrays[f"{prefix}layers"])
+    return [(arrays[f"{prefix}kernel_{i}"], arrays[f"{prefix}bias_{i}"]) for i in range(n)]
+
+
 class PolicyFormatError(MjxfootError, ValueError):
     """Not a policy export, or one from an incompatible version."""
 
@@ -117,12 +123,11 @@ class NumpyPolicy:
     def __init__(self, arrays: dict, meta: dict):
         self.meta = meta
         self.mean, self.var = arrays["norm_mean"], arrays["norm_var"]
-        n = int(arrays["layers"])
-        self.layers = [(arrays[f"kernel_{i}"], arrays[f"bias_{i}"]) for i in range(n)]
+        self.layers = dense_arrays(arrays, "")
         self.kind = str(arrays["kind"])
         # PPO's critic (exports since 2026-12-18): only a warm start reads it
-        self.critic_layers = [(arrays[f"critic_kernel_{i}"], arrays[f"critic_bias_{i}"])
-                              for i in range(int(arrays.get("critic_layers", 0)))] or None
+        self.critic_layers = (dense_arrays(arrays, "critic_") if "critic_layers" in arrays
+                              else None)
         self.lr_scale = float(arrays["lr_scale"]) if "lr_scale" in arrays else None
         self.group_of = arrays["group_of"] if arrays["group_of"].size else None
         self.groups = int(arrays["groups"])

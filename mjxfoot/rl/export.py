@@ -28,7 +28,7 @@ def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
     amap = learner.action_map
     arrays = {"format": np.array(FORMAT), "meta": np.array(json.dumps(meta, default=str)),
               "norm_mean": np.asarray(ts.norm.mean, np.float32),
-              "norm_var": np.asarray(ts.norm.var, np.float32), "layers": np.array(len(layers)),
+              "norm_var": np.asarray(ts.norm.var, np.float32),
               "kind": np.array("squashed" if learner.name == "sac" else "gaussian"),
               "group_of": np.asarray([] if amap.group_of is None else amap.group_of, np.int32),
               "groups": np.array(amap.groups),
@@ -38,16 +38,20 @@ def export_policy(path: str | os.PathLike, learner, ts, meta: dict) -> Path:
                                              learner.actor.max_log_std], np.float32)
     else:
         arrays["log_std"] = np.asarray(ts.actor["params"]["log_std"], np.float32)
-        critic = dense_layers(ts.critic)
-        arrays["critic_layers"] = np.array(len(critic))
-        for i, (k, b) in enumerate(critic):
-            arrays[f"critic_kernel_{i}"] = k.astype(np.float32)
-            arrays[f"critic_bias_{i}"] = b.astype(np.float32)
+        _put_layers(arrays, dense_layers(ts.critic), "critic_")
         arrays["lr_scale"] = np.asarray(ts.lr_scale, np.float32).reshape(())
-    for i, (k, b) in enumerate(layers):
-        arrays[f"kernel_{i}"], arrays[f"bias_{i}"] = k.astype(np.float32), b.astype(np.float32)
+    _put_layers(arrays, layers, "")
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     os.replace(tmp, path)
     return path
+
+
+def _put_layers(arrays: dict, layers, prefix: str) -> None:
+    """`PREFIXlayers` (the count) and `PREFIXkernel_i`, `PREFIXbias_i` (float32), as
+    `mjxfoot.policy.dense_arrays` reads them."""
+    arrays[f"{prefix}layers"] = np.array(len(layers))
+    for i, (k, b) in enumerate(layers):
+        arrays[f"{prefix}kernel_{i}"] = k.astype(np.float32)
+        arrays[f"{prefix}bias_{i}"] = b.astype(np.float32)

@@ -278,34 +278,38 @@ def _warm_start_export(run: Run, init_from, policy: NumpyPolicy):
     moves). The normalizer's count is stage 1's steps, as from a run folder."""
     _check_fits(run, init_from, policy.meta)
     ts = run.ts
-    dense = {f"Dense_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(policy.layers)}
-    raw = {"params": {"MLP_0": dense}}
+    raw = {"params": {"MLP_0": _dense(policy.layers)}}
     if run.learner.name == "ppo":
         raw["params"]["log_std"] = policy.log_std
-    try:
-        actor = _like(ts.actor, raw)
-    except ValueError as e:
-        hidden = ",".join(str(k.shape[1]) for k, _ in policy.layers[:-1])
-        raise CheckpointError(f"--init-from {init_from}: the actor does not fit this run's "
-                              f"({e}); use the same network sizes in both stages: --set "
-                              f"{run.learner.name}.actor_hidden={hidden}") from e
+    actor = _fit(ts.actor, raw, policy.layers, init_from, "actor",
+                 f"{run.learner.name}.actor_hidden")
     count = jnp.asarray(float(policy.meta.get("env_steps", 1)), ts.norm.count.dtype)
     norm = ts.norm.replace(mean=jnp.asarray(policy.mean, ts.norm.mean.dtype),
                            var=jnp.asarray(policy.var, ts.norm.var.dtype), count=count)
     keep = {"actor": actor, "norm": norm}
     if run.learner.name == "ppo" and policy.critic_layers is not None:
-        dense = {f"Dense_{i}": {"kernel": k, "bias": b}
-                 for i, (k, b) in enumerate(policy.critic_layers)}
-        try:
-            keep["critic"] = _like(ts.critic, {"params": dense})
-        except ValueError as e:
-            hidden = ",".join(str(k.shape[1]) for k, _ in policy.critic_layers[:-1])
-            raise CheckpointError(f"--init-from {init_from}: the critic does not fit this "
-                                  f"run's ({e}); use the same network sizes in both stages: "
-                                  f"--set ppo.critic_hidden={hidden}") from e
+        keep["critic"] = _fit(ts.critic, {"params": _dense(policy.critic_layers)},
+                              policy.critic_layers, init_from, "critic", "ppo.critic_hidden")
         if policy.lr_scale is not None:
-            keep["lr_scale"] = jnp.asarray(policy.lr_scale, jnp.float32).reshape(())
+            keep["lr_scale"] = jnp.asarray(policy.lr_scale, jnp.float32)
     return ts.replace(**keep)
+
+
+def _dense(layers) -> dict:
+    """An export's (kernel, bias) pairs as flax's MLP parameters (Dense_0, Dense_1, ...)."""
+    return {f"Dense_{i}": {"kernel": k, "bias": b} for i, (k, b) in enumerate(layers)}
+
+
+def _fit(template, raw, layers, init_from, what: str, field: str):
+    """`raw` arranged as `template`, or an error naming the `--set FIELD=...` that fits the
+    export's network `what` (`layers`: its (kernel, bias) pairs)."""
+    try:
+        return _like(template, raw)
+    except ValueError as e:
+        hidden = ",".join(str(k.shape[1]) for k, _ in layers[:-1])
+        raise CheckpointError(f"--init-from {init_from}: the {what} does not fit this run's "
+                              f"({e}); use the same network sizes in both stages: --set "
+                              f"{field}={hidden}") from e
 
 
 def _warm_start(run: Run, init_from: Path, init_meta: dict):
