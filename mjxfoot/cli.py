@@ -173,14 +173,15 @@ def cmd_bench(args) -> dict:
 
 
 def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
-    """Per-stage step times at each world count, then the solver-settings scan at the first."""
+    """Per-stage step times at each world count, then the solver-settings scan and the cost scan
+    at the first."""
     from mjxfoot import step_profile as sp
     from mjxfoot.model.build import build
 
     parts = args.profile_parts.split(",")
     settings = [sp.DEFAULT_SETTINGS[int(i)] for i in args.settings.split(",")] if args.settings \
         else sp.DEFAULT_SETTINGS
-    result = {"stages": [], "env": [], "settings": {}}
+    result = {"stages": [], "env": [], "settings": {}, "costs": {}}
     for variant in args.variants.split(","):
         built = build(variant)
         for n in worlds:
@@ -197,6 +198,12 @@ def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
                 result["settings"][key] = rows
                 save(result)
             sp.settings_times(variant, worlds[0], args.steps, settings, save=keep, impl=impl)
+    for variant in args.variants.split(",") if "costs" in parts else ():
+        for impl in args.impl.split(","):
+            def keep_costs(rows, key=f"{variant}/{impl}"):
+                result["costs"][key] = rows
+                save(result)
+            sp.cost_times(variant, worlds[0], args.steps, save=keep_costs, impl=impl)
     return result
 
 
@@ -440,7 +447,8 @@ def parser() -> argparse.ArgumentParser:
                    help="time each stage of the physics step, then the step under solver "
                         "settings and matmul precision (mjxfoot.step_profile)")
     s.add_argument("--profile-parts", default="stages,env,settings",
-                   help="--profile: which of stages, env, settings to run")
+                   help="--profile: which of stages, env, settings, costs to run (costs: the "
+                        "step with one cost taken away at a time; not in the default)")
     s.add_argument("--settings", default=None, metavar="I,J,...",
                    help="--profile: indices into step_profile.DEFAULT_SETTINGS (default all)")
     s.add_argument("--sweep", default=None, metavar="K1,K2,...",

@@ -7,21 +7,26 @@ the stages before it produce. A stage returns only the fields it changes, so the
 compute plus writing its outputs, as inside the fused step (the sum over stages is reported
 beside the whole step's time). `settings_times` times the whole step under solver settings and
 matmul precision, each with the final states checked finite, so a faster setting that diverges
-shows as such.
+shows as such. `cost_times` times it with one cost taken away at a time (contacts, edge rows,
+limit rows, edge tendons, solver iterations, the vertex DoFs): the part that saves the most is
+what limits the step.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 
 import jax
 import jax.numpy as jnp
+import mujoco
 
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
 from mjxfoot.model import musculoskeletal as ms
 from mjxfoot.model.build import BuiltModel, build, physics_model, to_mjx
+from mjxfoot.model.foot_params import FlexMjxParams
 
 
 def _stages():
@@ -118,6 +123,37 @@ class StepSetting:
     precision: str = "highest"
     lean: bool = True
     """False: MJX gets the full model, drawing-only geoms and marker sites included."""
+    disable: tuple[str, ...] = ()
+    """MuJoCo disable flags set for MJX (`mjtDisableBit` without `mjDSBL_`, lower case:
+    'contact', 'equality', 'limit'): the cost scan times the step without that part."""
+    variant: str | None = None
+    """Another variant than the one scanned (the cost scan's rigid-foot floor)."""
+    flex: FlexMjxParams | None = None
+    """Another `flex` construction (the cost scan's foot without edge tendons)."""
+
+    def built(self, variant: str) -> BuiltModel:
+        """The model this setting times, for the scanned `variant`."""
+        variant = self.variant or variant
+        kw = {"flex": self.flex} if self.flex is not None and variant == "flex" else {}
+        built = build(variant, solver=self.solver, **kw)
+        if not self.lean:
+            built = dataclasses.replace(built, mjx_model=None)
+        if self.disable:
+            built = dataclasses.replace(built, mjx_model=disabled(physics_model(built),
+                                                                  self.disable))
+        return built
+
+
+def disabled(model: mujoco.MjModel, flags: tuple[str, ...]) -> mujoco.MjModel:
+    """A copy of `model` with MuJoCo's disable `flags` set ('contact', 'equality', ...)."""
+    m = copy.deepcopy(model)
+    for flag in flags:
+        bit = getattr(mujoco.mjtDisableBit, f"mjDSBL_{flag.upper()}", None)
+        if bit is None:
+            raise ValueError(f"unknown MuJoCo disable flag {flag!r} (mjtDisableBit without "
+                             "mjDSBL_, lower case: contact, equality, limit, ...)")
+        m.opt.disableflags |= int(bit)
+    return m
 
 
 def _default_settings() -> tuple[StepSetting, ...]:
@@ -134,6 +170,22 @@ def _default_settings() -> tuple[StepSetting, ...]:
 
 DEFAULT_SETTINGS = _default_settings()
 
+COST_SETTINGS = (
+    StepSetting("as built"),
+    StepSetting("no contacts", disable=("contact",)),
+    StepSetting("no equality rows (the foot's edges)", disable=("equality",)),
+    StepSetting("no joint limit rows", disable=("limit",)),
+    StepSetting("no contacts, no equality rows", disable=("contact", "equality")),
+    StepSetting("no edge tendons or rows (edges=foundation)",
+                flex=FlexMjxParams(edges="foundation")),
+    StepSetting("one Newton iteration", ms.SolverOptions(iterations=1)),
+    StepSetting("rigid foot (no vertex DoFs)", variant="rigid"),
+)
+"""Issue 2's "measure each cost": the step with one cost taken away at a time (constraint rows
+by kind, the edge tendons, solver iterations, the vertex DoFs). The worlds fall through the
+floor without contacts, so those rows time a free-falling body; what each saves is the point,
+not the motion."""
+
 
 def settings_times(variant: str, worlds: int, steps: int = 100,
                    settings=DEFAULT_SETTINGS, save=lambda rows: None,
@@ -141,9 +193,7 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
     """Physics steps/s of a jitted scan of `steps` steps under each setting (compile apart)."""
     rows = []
     for s in settings:
-        built = build(variant, solver=s.solver)
-        if not s.lean:
-            built = dataclasses.replace(built, mjx_model=None)
+        built = s.built(variant)
         mx = to_mjx(built, impl)
         d = settled_batch(built, mx, worlds, steps=1, impl=impl)
 
@@ -153,13 +203,27 @@ def settings_times(variant: str, worlds: int, steps: int = 100,
 
         with jax.default_matmul_precision(s.precision):
             first, run_s, final = _time(jax.jit(run), d, 1)
-        rows.append({"setting": s.name, "impl": impl, "variant": variant, "worlds": worlds,
-                     "steps": steps,
+        contacts, nefc = backend.per_world_sizes(physics_model(built))
+        rows.append({"setting": s.name, "impl": impl, "variant": built.variant,
+                     "worlds": worlds, "steps": steps, "nv": int(built.model.nv),
+                     "contacts": contacts, "constraint_rows": nefc,
                      "steps_per_s": worlds * steps / run_s, "compile_s": first - run_s,
                      "finite": bool(jnp.all(jnp.isfinite(final.qpos))),
                      "max_abs_qvel": float(jnp.max(jnp.abs(final.qvel)))})
         save(rows)
     return rows
+
+
+def cost_times(variant: str, worlds: int, steps: int = 100, save=lambda rows: None,
+               impl: str = "jax") -> list[dict]:
+    """`settings_times` over COST_SETTINGS, each row also with the share of the step's time it
+    saves against the first ("as built"): which cost limits the step."""
+    def with_share(rows):
+        base = rows[0]["steps_per_s"]
+        for r in rows:
+            r["time_saved"] = 1.0 - base / r["steps_per_s"]
+        save(rows)
+    return settings_times(variant, worlds, steps, COST_SETTINGS, with_share, impl)
 
 
 def env_times(variant: str, worlds: int, reps: int = 5, impl: str = "jax") -> dict:

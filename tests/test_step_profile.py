@@ -4,6 +4,7 @@ the check is cheap): chaining the stages gives `mjx.step`'s next state."""
 import jax
 import mujoco
 import numpy as np
+import pytest
 
 from mjxfoot.mjx_import import mjx
 from mjxfoot.step_profile import _apply, _changed_only, _stages
@@ -54,3 +55,22 @@ def test_stage_chain_is_the_step():
     assert 0 < len(changed) == len(positions) < len(jax.tree.leaves(d))
     want = jax.jit(jax.vmap(lambda x: solve(mx, x)))(batch)
     np.testing.assert_array_equal(_apply(batch, positions, changed).qacc, want.qacc)
+
+
+def test_cost_scan_takes_away_what_it_names():
+    """The cost scan's disable flags remove their constraint rows (here: the toy's contacts and
+    its joint limit), and every flag it names exists."""
+    from mjxfoot.model.backend import per_world_sizes
+    from mjxfoot.step_profile import COST_SETTINGS, disabled
+
+    m = mujoco.MjModel.from_xml_string(TOY)
+    contacts, rows = per_world_sizes(m)
+    assert contacts > 0 and rows > 0
+    no_contact = disabled(m, ("contact",))
+    assert per_world_sizes(no_contact)[0] == 0
+    assert per_world_sizes(disabled(m, ("contact", "limit")))[1] == 0  # only the hip limit was left
+    assert m.opt.disableflags == 0  # a copy: the model itself is untouched
+    for s in COST_SETTINGS:
+        disabled(m, s.disable)
+    with pytest.raises(ValueError, match="'contacts'"):
+        disabled(m, ("contacts",))
