@@ -178,13 +178,15 @@ COST_SETTINGS = (
     StepSetting("no contacts, no equality rows", disable=("contact", "equality")),
     StepSetting("no edge tendons or rows (edges=foundation)",
                 flex=FlexMjxParams(edges="foundation")),
+    StepSetting("edges as fixed tendons (edges=linear: the same rows)",
+                flex=FlexMjxParams(edges="linear")),
     StepSetting("one Newton iteration", ms.SolverOptions(iterations=1)),
     StepSetting("rigid foot (no vertex DoFs)", variant="rigid"),
 )
 """Issue 2's "measure each cost": the step with one cost taken away at a time (constraint rows
-by kind, the edge tendons, solver iterations, the vertex DoFs). The worlds fall through the
-floor without contacts, so those rows time a free-falling body; what each saves is the point,
-not the motion."""
+by kind, the edge tendons with their rows or their spatial kinematics alone, solver iterations,
+the vertex DoFs). The worlds fall through the floor without contacts, so those rows time a
+free-falling body; what each saves is the point, not the motion."""
 
 
 def settings_times(variant: str, worlds: int, steps: int = 100,

@@ -79,6 +79,36 @@ def test_foundation_holds_each_vertex_without_edges(right_foot):
     assert 1e-3 < series[-1]["peak_displacement"] < 2e-2
 
 
+def test_linear_edges_are_the_spatial_edges_to_first_order(right_foot):
+    """`edges=linear`: each edge a fixed tendon on its free ends' radial DoFs, with as many
+    equality rows as the spatial edges; displaced 0.5 mm, its length change is the spatial
+    edge's to first order (the rest is |s|^2 / L), and the foot meets every fidelity target."""
+    import mujoco
+    import numpy as np
+
+    from mjxfoot.model.foot_params import FlexMjxParams
+    from mjxfoot.validate.foot_rig import build_rig
+
+    linear = build_rig("flex", right_foot, 60.0, flex=FlexMjxParams(edges="linear"))
+    spatial = build_rig("flex", right_foot, 60.0)
+    assert linear.neq == spatial.neq and linear.ntendon == spatial.ntendon
+    assert np.all(linear.wrap_type == mujoco.mjtWrap.mjWRAP_JOINT)
+    s = np.random.default_rng(0).uniform(-5e-4, 5e-4, spatial.nv - 2)  # the rig's 2 DoFs first
+    change = []
+    for m in (linear, spatial):
+        d = mujoco.MjData(m)
+        mujoco.mj_fwdPosition(m, d)
+        rest = d.ten_length.copy()
+        d.qpos[2:] = s
+        mujoco.mj_fwdPosition(m, d)
+        change.append(d.ten_length - rest)
+    assert np.abs(change[1]).max() > 2e-4  # the displacement does stretch the edges
+    np.testing.assert_allclose(change[0], change[1], atol=5e-5)
+    report = ff.compare(right_foot, (MESH_DIR / FOOT_MESH_FILE.format(side="r")).resolve(),
+                        flex=FlexMjxParams(edges="linear"))
+    assert report["all_pass"], report
+
+
 def test_flex_solver_is_judged_against_the_converged_reference(right_foot):
     """`compare(solver=...)` solves only the `flex` foot with it: the training model's 8 Newton
     iterations reproduce the drop, one iteration misses its force target (measured 18.7 %)."""

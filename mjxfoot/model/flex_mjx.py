@@ -5,8 +5,9 @@ vertex with a slide joint along its radial direction), pinned vertices as sites 
 body, and each mesh edge as a spatial tendon between two vertex sites whose length is held either
 by a tendon equality (the same constraint, row for row, as the native flex edge equality) or by a
 spring-damper (or, `edges="foundation"`, by no edges at all: a spring-damper on each vertex's
-own DoF). Only vertices near the sole carry a contact sphere. docs/flex_approximation.md compares
-the choices against `flex-native`.
+own DoF; `edges="linear"`: the equality on a fixed tendon, the length to first order). Only
+vertices near the sole carry a contact sphere. docs/flex_approximation.md compares the choices
+against `flex-native`.
 """
 
 from __future__ import annotations
@@ -109,9 +110,11 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     elif flex.edges == "foundation":
         return  # each vertex DoF holds itself (`_foundation`)
+    elif flex.edges == "linear":
+        return _add_linear_edges(spec, side, mesh, free, params)
     elif flex.edges != "equality":
-        raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality', 'spring' or "
-                         "'foundation'")
+        raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality', 'linear', "
+                         "'spring' or 'foundation'")
     for k, (a, b) in enumerate(edges):
         if not (free[a] or free[b]):
             continue  # both ends on the bone: the edge cannot change length
@@ -128,3 +131,27 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
             tendon.stiffness = [float(stiffness[k]), 0.0, 0.0]  # linear spring
             tendon.damping = [float(damping[k]), 0.0, 0.0]
             tendon.springlength = [rest, rest]
+
+
+def _add_linear_edges(spec, side, mesh, free, params) -> None:
+    """Each edge as a fixed tendon: its length to first order in the two radial DoFs.
+
+    Both ends move along axes fixed in the foot's root frame, so the edge's length is a function
+    of the two DoFs alone, whatever the leg does: L = |v_b + s_b n_b - v_a - s_a n_a|, whose
+    gradient at rest is (-u.n_a, u.n_b), u the edge's unit vector. A fixed tendon with those
+    coefficients has a constant Jacobian, none of a spatial tendon's per-step site kinematics.
+    """
+    v, edges = mesh.vertices, mesh.edges()
+    axes = v / np.linalg.norm(v, axis=1, keepdims=True)
+    for k, (a, b) in enumerate(edges):
+        if not (free[a] or free[b]):
+            continue
+        u = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
+        name = c.side_name(c.EDGE_TENDON, side, k)
+        tendon = spec.add_tendon(name=name, group=4)
+        for i, sign in ((a, -1.0), (b, 1.0)):
+            if free[i]:
+                tendon.wrap_joint(c.side_name(c.VERTEX_JOINT, side, int(i)),
+                                  sign * float(u @ axes[i]))
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_TENDON, name1=name, data=np.zeros(12),
+                          solref=params.solref, solimp=params.solimp)

@@ -47,7 +47,10 @@ class FlexMjxParams:
     """'equality': one tendon equality per mesh edge (as the native flex); 'spring': a
     spring-damper tendon per edge (no constraint rows), stiffness matched to the equality and
     the model integrated implicitfast (tendon damping implicit; explicit, it diverges);
-    'foundation': no edges, a spring-damper per vertex DoF (no constraint rows either)."""
+    'foundation': no edges, a spring-damper per vertex DoF (no constraint rows either);
+    'linear': the same equality rows on fixed tendons, each edge's length to first order in its
+    two radial DoFs (a constant Jacobian instead of a spatial tendon's site kinematics; passes
+    validate-flex as 'equality' does)."""
     spring_scale: float = 1.0
     """'spring' edges: stiffness and damping times this (a spring network is softer than the
     jointly solved equality rows it replaces; docs/flex_approximation.md)."""
