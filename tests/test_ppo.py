@@ -167,3 +167,29 @@ def test_adaptive_learning_rate_follows_the_kl():
     ts = fixed.init(jax.random.PRNGKey(1))
     ts, _, m = fixed.make_iteration(step)(ts, reset(jax.random.PRNGKey(2)))
     assert float(ts.lr_scale) == 1.0 and float(m["train/learning_rate"]) == pytest.approx(1e-2)
+
+
+def test_released_actor_steps_as_a_fresh_adam():
+    """After a critic warm-up of H steps (actor and critic share one Adam state), the actor's
+    rescaled steps are those of an Adam that started when it was released; unscaled they
+    come out over twice as large."""
+    import optax
+
+    from mjxfoot.rl.ppo import ADAM_BETAS, actor_bias_fix
+
+    held, lr = 160, 3e-4
+    shared, fresh = optax.adam(lr, *ADAM_BETAS), optax.adam(lr, *ADAM_BETAS)
+    rng = np.random.default_rng(0)
+    actor, critic = jnp.zeros(6), jnp.zeros(3)
+    s_state, f_state = shared.init((actor, critic)), fresh.init(actor)
+    for _ in range(held):
+        _, s_state = shared.update((jnp.zeros(6), jnp.asarray(rng.normal(size=3))), s_state)
+    ratios = []
+    for _ in range(40):
+        g = jnp.asarray(rng.normal(1.0, 0.3, size=6))
+        (u, _), s_state = shared.update((g, jnp.asarray(rng.normal(size=3))), s_state)
+        want, f_state = fresh.update(g, f_state)
+        fix = actor_bias_fix(optax.tree_utils.tree_get(s_state, "count"), held)
+        np.testing.assert_allclose(u * fix, want, rtol=1e-4)
+        ratios.append(float(jnp.max(u / want)))
+    assert max(ratios) > 2.0

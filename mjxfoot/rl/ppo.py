@@ -49,7 +49,8 @@ class PPOConfig:
     critic_warmup_iterations: int = 0
     """Iterations at the start of the run in which only the critic learns (the actor's gradient
     is zeroed, so Adam leaves it exactly as it was): a warm start from a policy export has a
-    trained actor and a fresh critic, whose first advantages would be noise."""
+    trained actor and a fresh critic, whose first advantages would be noise. Released, the
+    actor's steps get Adam's bias correction of its own age (`actor_bias_fix`)."""
     desired_kl: float = 0.0
     """Adaptive learning rate (0: fixed). Before each minibatch step the learning rate is divided
     by 1.5 when the policy's KL from the rollout's passed 2x this, multiplied by 1.5 when under
@@ -103,6 +104,22 @@ def scale_updates(updates, ts, base_lr: float):
 
 
 LR_BOUNDS = (1e-5, 1e-2)
+ADAM_BETAS = (0.9, 0.999)  # optax's defaults, named: `actor_bias_fix` depends on them
+
+
+def actor_bias_fix(count, held_steps: int, betas=ADAM_BETAS):
+    """The factor that gives the actor Adam's own bias correction after a critic warm-up.
+
+    Actor and critic share one Adam state, so one step count. While the actor is held its
+    moments stay zero and the count runs on; released, its moments are `held_steps` younger
+    than the count says, and Adam's correction (1 - b^t) under-corrects the second moment most:
+    the first actor steps came out 2-3 times Adam's usual size, just where a warm start should
+    move gently. This rescales the actor's update to the correction of its own age k = t - held.
+    """
+    b1, b2 = betas
+    t = count.astype(jnp.float32)
+    k = jnp.maximum(t - held_steps, 1.0)
+    return (1 - b1**t) / (1 - b1**k) * jnp.sqrt((1 - b2**k) / (1 - b2**t))
 
 
 def adapt_lr_scale(lr_scale, kl, desired_kl: float, lr):
@@ -131,7 +148,7 @@ class PPO:
                                    init_mean)
         self.critic = MLP(config.critic_hidden, 1)
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
-                                     optax.adam(config.learning_rate))
+                                     optax.adam(config.learning_rate, *ADAM_BETAS))
 
     def init(self, key: jax.Array) -> TrainState:
         key, ka, kc = jax.random.split(key, 3)
@@ -221,6 +238,7 @@ class PPO:
 
         lr = self.hp(ts, "learning_rate")
         actor_on = (ts.iteration >= cfg.critic_warmup_iterations).astype(jnp.float32)
+        held = cfg.critic_warmup_iterations * cfg.epochs * cfg.minibatches  # critic-only steps
 
         def minibatch(carry, idx):
             params, opt_state, lr_scale = carry
@@ -229,6 +247,10 @@ class PPO:
             grads = (jax.tree.map(lambda g: g * actor_on, grads[0]), grads[1])
             lr_scale = adapt_lr_scale(lr_scale, metrics["train/approx_kl"], cfg.desired_kl, lr)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
+            if held:
+                count = optax.tree_utils.tree_get(opt_state, "count")
+                updates = (jax.tree.map(lambda u: u * actor_bias_fix(count, held), updates[0]),
+                           updates[1])
             updates = jax.tree.map(lambda u: u * lr_scale, scale_updates(updates, ts,
                                                                          cfg.learning_rate))
             metrics = {**metrics, "train/learning_rate": lr * lr_scale}
