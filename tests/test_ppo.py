@@ -163,6 +163,17 @@ def test_adaptive_learning_rate_follows_the_kl():
         out[lr] = float(m["train/learning_rate"]), float(ts.lr_scale)
     assert out[1e-2][1] < 0.5 and out[1e-2][0] < 5e-3, out
     assert out[1e-5][1] > 2.0 and out[1e-5][0] > 2e-5, out
+    # while the critic warms up the actor is held (its KL is only the normalizer's update): the
+    # rate must not climb meanwhile
+    held = PPO(PPOConfig.tiny(learning_rate=1e-5, desired_kl=0.01, critic_warmup_iterations=2),
+               obs_size=2, action_size=2)
+    ts, env_state = held.init(jax.random.PRNGKey(1)), reset(jax.random.PRNGKey(2))
+    iteration = held.make_iteration(step)
+    for _ in range(2):
+        ts, env_state, m = iteration(ts, env_state)
+    assert float(ts.lr_scale) == 1.0
+    ts, env_state, m = iteration(ts, env_state)
+    assert float(ts.lr_scale) > 1.0  # released: it adapts again
     fixed = PPO(PPOConfig.tiny(learning_rate=1e-2), obs_size=2, action_size=2)
     ts = fixed.init(jax.random.PRNGKey(1))
     ts, _, m = fixed.make_iteration(step)(ts, reset(jax.random.PRNGKey(2)))

@@ -245,7 +245,11 @@ class PPO:
             batch, adv, tgt = jax.tree.map(lambda x: x[idx], flat)
             (_, metrics), grads = grad_fn(params, ts, batch, adv, tgt)
             grads = (jax.tree.map(lambda g: g * actor_on, grads[0]), grads[1])
-            lr_scale = adapt_lr_scale(lr_scale, metrics["train/approx_kl"], cfg.desired_kl, lr)
+            # a held actor's KL is about 0 (only the normalizer's update moves it): adapting to
+            # it would raise the rate to its bound before the actor moves (measured on flex from
+            # the stage-1 export: 1e-2 at the release, then a KL of 1,145)
+            lr_scale = jnp.where(actor_on > 0, adapt_lr_scale(
+                lr_scale, metrics["train/approx_kl"], cfg.desired_kl, lr), lr_scale)
             updates, opt_state = self.optimizer.update(grads, opt_state, params)
             if held:
                 count = optax.tree_utils.tree_get(opt_state, "count")
