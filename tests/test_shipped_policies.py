@@ -38,3 +38,21 @@ def test_stage1_walks_ten_seconds_in_mujoco_c(stage1, model_dir):
     assert out["eval/fall_rate"] <= 0.25, out  # 16 worlds here: none fell (docs/results.md)
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out  # 1.25 +- 0.15 m/s
     assert out["eval/joint_rmse_deg"] < 13.0, out  # 10.6 measured
+
+
+STAGE2_CPU = "models/policies/stage2_flex_cpu.npz"
+
+
+def test_stage2_interim_carries_on_from_stage1_and_walks_longer_on_flex(model_dir):
+    """The interim stage-2 policy (a CPU fine-tune of stage 1 on `flex`): its config and critic
+    ship with it, so a GPU run continues from the export alone; on the deformable feet it stays
+    up far longer than stage 1 does (4 worlds, seed 0: 374 control steps against stage 1's 131)."""
+    policy = NumpyPolicy.load(CHECKOUT / STAGE2_CPU)
+    saved = json.loads((CHECKOUT / "models/policies/stage2_flex_cpu.config.json").read_text())
+    assert policy.meta["config"] == saved and policy.meta["variant"] == "flex"
+    assert policy.meta["init_env_steps"] > 10_000_000  # from stage 1's 48 M steps
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = evaluate_policy(policy, "flex", worlds=4, steps=500, seed=0, model_dir=model_dir,
+                          impl="c")
+    assert out["eval/episode_length"] > 250, out
+    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
