@@ -110,9 +110,7 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     elif flex.edges == "foundation":
         return  # each vertex DoF holds itself (`_foundation`)
-    elif flex.edges == "linear":
-        return _add_linear_edges(spec, side, mesh, free, params)
-    elif flex.edges != "equality":
+    elif flex.edges not in ("equality", "linear"):
         raise ValueError(f"FlexMjxParams.edges={flex.edges!r}; use 'equality', 'linear', "
                          "'spring' or 'foundation'")
     for k, (a, b) in enumerate(edges):
@@ -120,9 +118,12 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
             continue  # both ends on the bone: the edge cannot change length
         name = c.side_name(c.EDGE_TENDON, side, k)
         tendon = spec.add_tendon(name=name, group=4)
-        tendon.wrap_site(site[a])
-        tendon.wrap_site(site[b])
-        if flex.edges == "equality":
+        if flex.edges == "linear":
+            _wrap_linear(tendon, side, mesh.vertices, free, a, b)
+        else:
+            tendon.wrap_site(site[a])
+            tendon.wrap_site(site[b])
+        if flex.edges in ("equality", "linear"):
             # data[0] = 0: hold the length the tendon has at qpos0, the rest shape.
             spec.add_equality(type=mujoco.mjtEq.mjEQ_TENDON, name1=name, data=np.zeros(12),
                               solref=params.solref, solimp=params.solimp)
@@ -133,25 +134,16 @@ def _add_edges(spec, side, mesh, free, params, flex, mass) -> None:
             tendon.springlength = [rest, rest]
 
 
-def _add_linear_edges(spec, side, mesh, free, params) -> None:
-    """Each edge as a fixed tendon: its length to first order in the two radial DoFs.
+def _wrap_linear(tendon, side, v, free, a, b) -> None:
+    """Edge (a, b) as a fixed tendon: its length to first order in the two radial DoFs.
 
     Both ends move along axes fixed in the foot's root frame, so the edge's length is a function
     of the two DoFs alone, whatever the leg does: L = |v_b + s_b n_b - v_a - s_a n_a|, whose
     gradient at rest is (-u.n_a, u.n_b), u the edge's unit vector. A fixed tendon with those
     coefficients has a constant Jacobian, none of a spatial tendon's per-step site kinematics.
     """
-    v, edges = mesh.vertices, mesh.edges()
-    axes = v / np.linalg.norm(v, axis=1, keepdims=True)
-    for k, (a, b) in enumerate(edges):
-        if not (free[a] or free[b]):
-            continue
-        u = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
-        name = c.side_name(c.EDGE_TENDON, side, k)
-        tendon = spec.add_tendon(name=name, group=4)
-        for i, sign in ((a, -1.0), (b, 1.0)):
-            if free[i]:
-                tendon.wrap_joint(c.side_name(c.VERTEX_JOINT, side, int(i)),
-                                  sign * float(u @ axes[i]))
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_TENDON, name1=name, data=np.zeros(12),
-                          solref=params.solref, solimp=params.solimp)
+    u = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
+    for i, sign in ((a, -1.0), (b, 1.0)):
+        if free[i]:  # the radial axis of `flexcomp dof="radial"`, as `_add_vertex` sets it
+            tendon.wrap_joint(c.side_name(c.VERTEX_JOINT, side, int(i)),
+                              sign * float(u @ (v[i] / np.linalg.norm(v[i]))))
