@@ -43,11 +43,17 @@ def _foundation(params: FootParams, flex: FlexMjxParams, mass: float) -> tuple[f
     return k, 2.0 * flex.foundation_damping_ratio * float(np.sqrt(k * m))
 
 
+def radial_axes(vertices: np.ndarray) -> np.ndarray:
+    """Each vertex's unit DoF axis, the radial direction of `flexcomp dof="radial"` (from the
+    flex's origin, here the foot root), so both models move a vertex the same way."""
+    return vertices / np.linalg.norm(vertices, axis=-1, keepdims=True)
+
+
 def _add_vertex(root, side, i, pos, params, mass, inertia, collide, spring=(0.0, 0.0)):
     body = root.add_body(name=c.side_name(c.VERTEX_BODY, side, i), pos=pos, mass=mass,
                          inertia=inertia, explicitinertial=True)
     body.add_joint(name=c.side_name(c.VERTEX_JOINT, side, i), type=mujoco.mjtJoint.mjJNT_SLIDE,
-                   axis=pos / np.linalg.norm(pos), limited=mujoco.mjtLimited.mjLIMITED_FALSE,
+                   axis=radial_axes(pos), limited=mujoco.mjtLimited.mjLIMITED_FALSE,
                    damping=spring[1], armature=params.radial_armature, stiffness=spring[0])
     body.add_site(name=c.side_name(c.VERTEX_BODY, side, i), pos=[0, 0, 0], group=4)
     if collide:
@@ -69,7 +75,7 @@ def _edge_spring(mesh: FootMesh, free: np.ndarray, params: FootParams, mass: flo
     v, e = mesh.vertices, mesh.edges()
     u = v[e[:, 1]] - v[e[:, 0]]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    axes = v / np.linalg.norm(v, axis=1, keepdims=True)
+    axes = radial_axes(v)
     inv_w = sum(free[e[:, k]] * np.sum(u * axes[e[:, k]], axis=1) ** 2 for k in (0, 1)) / (
         mass + params.radial_armature)
     scale = spring_scale * params.solimp[1] / np.maximum(inv_w, 1e-9)
@@ -144,6 +150,6 @@ def _wrap_linear(tendon, side, v, free, a, b) -> None:
     """
     u = (v[b] - v[a]) / np.linalg.norm(v[b] - v[a])
     for i, sign in ((a, -1.0), (b, 1.0)):
-        if free[i]:  # the radial axis of `flexcomp dof="radial"`, as `_add_vertex` sets it
+        if free[i]:
             tendon.wrap_joint(c.side_name(c.VERTEX_JOINT, side, int(i)),
-                              sign * float(u @ (v[i] / np.linalg.norm(v[i]))))
+                              sign * float(u @ radial_axes(v[i])))
