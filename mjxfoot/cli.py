@@ -183,27 +183,26 @@ def _bench_profile(args, worlds: tuple[int, ...], save) -> dict:
         else sp.DEFAULT_SETTINGS
     result = {"stages": [], "env": [], "settings": {}, "costs": {}}
     for variant in args.variants.split(","):
-        built = build(variant)
+        built = build(variant) if "stages" in parts else None
         for n in worlds:
-            if "stages" in parts:
+            if built is not None:
                 result["stages"].append(sp.stage_times(built, n))
                 save(result)
             if "env" in parts:
                 for impl in args.impl.split(","):
                     result["env"].append(sp.env_times(variant, n, impl=impl))
                     save(result)
-    for variant in args.variants.split(",") if "settings" in parts else ():
-        for impl in args.impl.split(","):
-            def keep(rows, key=f"{variant}/{impl}"):
-                result["settings"][key] = rows
-                save(result)
-            sp.settings_times(variant, worlds[0], args.steps, settings, save=keep, impl=impl)
-    for variant in args.variants.split(",") if "costs" in parts else ():
-        for impl in args.impl.split(","):
-            def keep_costs(rows, key=f"{variant}/{impl}"):
-                result["costs"][key] = rows
-                save(result)
-            sp.cost_times(variant, worlds[0], args.steps, save=keep_costs, impl=impl)
+    scans = {"settings": lambda variant, impl, keep: sp.settings_times(
+                 variant, worlds[0], args.steps, settings, save=keep, impl=impl),
+             "costs": lambda variant, impl, keep: sp.cost_times(
+                 variant, worlds[0], args.steps, save=keep, impl=impl)}
+    for part, scan in scans.items():
+        for variant in args.variants.split(",") if part in parts else ():
+            for impl in args.impl.split(","):
+                def keep(rows, table=result[part], key=f"{variant}/{impl}"):
+                    table[key] = rows
+                    save(result)
+                scan(variant, impl, keep)
     return result
 
 

@@ -74,3 +74,38 @@ def test_cost_scan_takes_away_what_it_names():
         disabled(m, s.disable)
     with pytest.raises(ValueError, match="'contacts'"):
         disabled(m, ("contacts",))
+
+
+def test_bench_profile_files_each_scan_under_its_part(monkeypatch):
+    """`bench --profile` runs only the parts it is asked for and files each scan's rows under
+    its part and "variant/impl", saving as rows come (the scans themselves are stubbed: this is
+    the command's bookkeeping, the scans have their own tests)."""
+    import argparse
+
+    from mjxfoot import cli
+    from mjxfoot import step_profile as sp
+
+    calls = []
+
+    def fake(part):
+        def scan(variant, worlds, steps, *rest, save, impl):
+            calls.append((part, variant, impl, worlds))
+            save([{"part": part, "variant": variant, "impl": impl}])
+        return scan
+
+    monkeypatch.setattr(sp, "settings_times", fake("settings"))
+    monkeypatch.setattr(sp, "cost_times", fake("costs"))
+    saved = []
+    args = argparse.Namespace(profile_parts="costs", settings=None, variants="rigid,flex",
+                              impl="jax,warp", steps=3)
+    result = cli._bench_profile(args, (16, 64), lambda r: saved.append(r))
+    assert calls == [("costs", v, i, 16) for v in ("rigid", "flex") for i in ("jax", "warp")]
+    assert result["settings"] == {} and result["stages"] == [] and result["env"] == []
+    assert set(result["costs"]) == {"rigid/jax", "rigid/warp", "flex/jax", "flex/warp"}
+    assert result["costs"]["flex/warp"] == [{"part": "costs", "variant": "flex", "impl": "warp"}]
+    assert len(saved) == 4
+    calls.clear()
+    args.profile_parts, args.variants, args.impl = "settings,costs", "flex", "jax"
+    result = cli._bench_profile(args, (8,), lambda r: None)
+    assert [c[0] for c in calls] == ["settings", "costs"]
+    assert result["settings"]["flex/jax"][0]["part"] == "settings"
