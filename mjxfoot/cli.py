@@ -559,7 +559,8 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("analyze", help="gait analysis of a policy: GRF, contact maps, strain, "
                        "ZMP, energy; report rigid vs flex")
     s.add_argument("--policy", required=True,
-                   help="policy.npz or a run folder; 'reference' plays the reference clip back")
+                   help="policy.npz or a run folder; 'reference' plays the reference clip back; "
+                   "or one per variant: rigid=stage1.npz,flex=stage2.npz")
     s.add_argument("--variant", default="rigid,flex",
                    help="comma-separated: rigid, flex, flex-native (side by side in the report)")
     s.add_argument("--episodes", type=int, default=12)

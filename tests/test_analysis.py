@@ -142,6 +142,18 @@ def test_zmp_from_dynamics_matches_the_centre_of_pressure(built):
     np.testing.assert_allclose(z[loaded][5:], cop[5:], atol=5e-3)
 
 
+def test_each_variant_can_have_its_own_policy():
+    from mjxfoot.analysis.analyze import policies_for
+    from mjxfoot.errors import MjxfootError
+
+    assert policies_for("p.npz", ["rigid", "flex"]) == {"rigid": "p.npz", "flex": "p.npz"}
+    assert policies_for("flex=b.npz,rigid=a.npz", ["rigid", "flex"]) == {
+        "rigid": "a.npz", "flex": "b.npz"}
+    for bad in ("rigid=a.npz", "rigid=a.npz,flex=", "rigid=a.npz,flex=b.npz,flx=c.npz"):
+        with pytest.raises(MjxfootError, match="one policy for every variant"):
+            policies_for(bad, ["rigid", "flex"])
+
+
 @pytest.fixture(scope="module")
 def reference_report(model_dir, tmp_path_factory):
     from mjxfoot.analysis.analyze import analyze
@@ -149,8 +161,9 @@ def reference_report(model_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("analysis")
     mot = out / "grf.mot"
     _write_mot(mot)
-    result = analyze("reference", ["rigid", "flex"], out, episodes=2, steps=120, mot=str(mot),
-                     model_dir=model_dir)
+    # one policy per variant, as stage 1 on rigid beside stage 2 on flex (here both the playback)
+    result = analyze("rigid=reference,flex=reference", ["rigid", "flex"], out, episodes=2,
+                     steps=120, mot=str(mot), model_dir=model_dir)
     return out, result
 
 
@@ -158,6 +171,7 @@ def test_report_builds_from_a_short_rollout(reference_report):
     out, result = reference_report
     text = (out / "report.md").read_text()
     assert "| quantity | rigid | flex | paper deformable | paper rigid |" in text
+    assert "Policy: rigid: `reference`, flex: `reference`;" in text
     assert "Against human force plates" in text
     for name in ("grf_heatmap_rigid.png", "contact_map_flex.png", "strain_flex.png",
                  "joints.png", "kinetic.png", "zmp_margin.png", "human_grf.png"):

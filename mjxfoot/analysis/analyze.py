@@ -13,10 +13,26 @@ from mjxfoot.analysis import human, plots, report
 from mjxfoot.analysis.contact import contact_elements
 from mjxfoot.analysis.metrics import analyze_episodes
 from mjxfoot.config_io import save_json
+from mjxfoot.errors import MjxfootError
 
 REFERENCE = "reference"  # --policy reference: playback of the reference clip
 HEADLINE = ("gait_cycles_right", "falls", "contact_points_engaged", "peak_grf_N",
             "forward_speed_mps", "kinetic_energy_J", "zmp_margin_m")
+
+
+def policies_for(policy_arg: str, variants: list[str]) -> dict[str, str]:
+    """Each variant's policy: one path for all, or `variant=path` pairs (the paper's comparison
+    is stage 1 on `rigid` beside stage 2 on `flex`: `rigid=stage1.npz,flex=stage2.npz`)."""
+    if "=" not in policy_arg:
+        return {v: policy_arg for v in variants}
+    pairs = dict(p.split("=", 1) for p in policy_arg.split(",") if p)
+    unknown, missing = sorted(set(pairs) - set(variants)), [v for v in variants if v not in pairs]
+    if unknown or missing or not all(pairs.values()):
+        raise MjxfootError(
+            f"--policy {policy_arg!r}: give one policy for every variant in {variants} "
+            f"(unmatched: {unknown}, without a policy: {missing}), e.g. "
+            f"--policy {','.join(f'{v}=PATH' for v in variants)}, or one path for all")
+    return {v: pairs[v] for v in variants}
 
 
 def choose_engine(engine: str, variant: str) -> str:
@@ -114,17 +130,19 @@ def analyze(policy_path: str, variants: list[str], out_dir: str, episodes: int =
             mot: str | None = None, mot_columns: dict | None = None,
             subject_mass: float | None = None, plantar: str | None = None, model_dir=None,
             progress=None) -> dict:
-    """Write metrics.json, curves_<variant>.npz, figures and report.md under `out_dir`."""
+    """Write metrics.json, curves_<variant>.npz, figures and report.md under `out_dir`.
+    `policy_path`: one for every variant, or `variant=path` pairs (`policies_for`)."""
     from mjxfoot.policy import NumpyPolicy
 
-    policy = None if policy_path == REFERENCE else NumpyPolicy.load(policy_path)
+    paths = policies_for(policy_path, variants)
+    loaded = {p: None if p == REFERENCE else NumpyPolicy.load(p) for p in set(paths.values())}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     metrics, all_curves, episodes_by, elements_by, engines = {}, {}, {}, {}, {}
     for v in variants:
         engines[v] = choose_engine(engine, v)
-        env, eps = episodes_for(policy, v, engines[v], episodes, steps, seed, stride, model_dir,
-                                progress)
+        env, eps = episodes_for(loaded[paths[v]], v, engines[v], episodes, steps, seed, stride,
+                                model_dir, progress)
         elements_by[v] = contact_elements(env.built)
         metrics[v], all_curves[v] = analyze_episodes(env, eps, elements_by[v])
         episodes_by[v] = (env, eps)
@@ -142,7 +160,8 @@ def analyze(policy_path: str, variants: list[str], out_dir: str, episodes: int =
                 "forefoot_peak_bw": metrics[v].get("forefoot_peak_N", {}).get("mean", np.nan) / bw,
                 **{f"human_{k}": x for k, x in ref.items()}}
     first = next(iter(episodes_by.values()))[1]
-    info = {"policy": policy_path, "engines": engines, "episodes": episodes,
+    info = {"policy": policy_path if "=" not in policy_path else paths,
+            "engines": engines, "episodes": episodes,
             "steps": steps or next(iter(episodes_by.values()))[0].config.episode_steps,
             "sample_hz": 1.0 / first[0].dt if first else 0.0,
             "machine": f"{platform.machine()} {platform.node()}",

@@ -60,8 +60,11 @@ def _cv_drop(metrics: dict, key: str) -> str | None:
 
 def markdown(metrics: dict, figures: dict, info: dict) -> str:
     variants = [v for v in metrics if v != "human"]
+    policy = info["policy"]
+    policy = ", ".join(f"{v}: `{p}`" for v, p in policy.items()) if isinstance(policy, dict) \
+        else f"`{policy}`"
     lines = [f"# Gait analysis: {', '.join(variants)}", "",
-             f"Policy: `{info['policy']}`; engine: {info['engines']}; {info['episodes']} episodes "
+             f"Policy: {policy}; engine: {info['engines']}; {info['episodes']} episodes "
              f"of {info['steps']} control steps; samples at {info['sample_hz']:.0f} Hz; "
              f"machine: {info['machine']}; {info['date']}.", "",
              "Mean +- standard error (over episodes or gait cycles: `metrics.json` says which "
