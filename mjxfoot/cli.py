@@ -264,7 +264,7 @@ def cmd_train(args) -> dict:
                          max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
     return {"run_dir": str(run_dir), "env_steps": run.env_steps,
             "iterations": int(run.ts.iteration), "train_wall_s": round(run.wall_s, 1),
-            "policy": str(run_dir / "policy.npz"), "last": metrics}
+            "policy": str(run_dir / "policy.npz"), "stopped_by": run.stopped_by, "last": metrics}
 
 
 def cmd_eval(args) -> dict:

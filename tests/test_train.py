@@ -4,8 +4,10 @@ compiled functions in-process)."""
 
 import dataclasses
 import json
+import os
 import re
 import shutil
+import signal
 
 import jax
 import numpy as np
@@ -321,6 +323,34 @@ def test_wall_clock_budget_ends_the_chunk_with_a_checkpoint(ppo_runs, model_dir)
     assert int(run.ts.iteration) == start + 1
     again = loop.prepare(_cfg("ppo"), tmp / "part", resume=True, model_dir=model_dir)
     assert int(again.ts.iteration) == start + 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_run_with_a_checkpoint(ppo_runs, model_dir, sig):
+    """Ctrl-C (or a scheduler's SIGTERM) during training: no further iteration, a checkpoint of
+    the one that finished, the handlers given back; the next chunk resumes from it."""
+    from mjxfoot.rl.logger import MetricsLogger
+
+    class SignalOnFirstIteration(MetricsLogger):
+        def log(self, step, metrics, echo=False):
+            super().log(step, metrics, echo)
+            if "train/reward_per_step" in metrics and not getattr(self, "sent", False):
+                self.sent = True
+                os.kill(os.getpid(), sig)  # the handler runs before this returns
+
+    tmp, _, _ = ppo_runs
+    shutil.copytree(tmp / "part", tmp / f"signal{sig}")
+    run = loop.prepare(_cfg("ppo"), tmp / f"signal{sig}", resume=True, model_dir=model_dir)
+    start = int(run.ts.iteration)
+    before = signal.getsignal(sig)
+    loop.train(run, max_iterations=5, progress=False,
+               logger=SignalOnFirstIteration(run.run_dir))
+    assert int(run.ts.iteration) == start + 1 and run.stopped_by == signal.Signals(sig).name
+    assert signal.getsignal(sig) is before
+    again = loop.prepare(_cfg("ppo"), tmp / f"signal{sig}", resume=True, model_dir=model_dir)
+    assert int(again.ts.iteration) == start + 1
+    loop.train(again, max_iterations=1, progress=False)  # no signal: the budget ends it
+    assert int(again.ts.iteration) == start + 2 and again.stopped_by is None
 
 
 def test_a_resumed_run_compiles_to_the_fresh_runs_program(ppo_runs, model_dir):

@@ -31,6 +31,7 @@ from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
 from mjxfoot.rl.config import TrainConfig
 from mjxfoot.rl.evaluate import make_evaluator
 from mjxfoot.rl.export import export_policy
+from mjxfoot.rl.interrupt import stop_on_signal
 from mjxfoot.rl.logger import MetricsLogger
 from mjxfoot.rl.ppo import PPO
 from mjxfoot.rl.sac import SAC
@@ -94,6 +95,7 @@ class Run:
     env_steps: int = 0
     wall_s: float = 0.0
     init_env_steps: int = 0
+    stopped_by: str | None = None  # the signal that ended the last `train` early, if one did
 
     def meta(self) -> dict:
         return {"config": config_io.to_dict(self.cfg), "learner": self.learner.name,
@@ -432,39 +434,51 @@ def train(run: Run, max_iterations: int | None = None, progress: bool = True,
         run.total_iterations, start_it + max_iterations)
     bar = _progress(progress, run, end_it)
     metrics, last_save = {}, time.perf_counter()
-    for it in range(start_it, end_it):
-        t = time.perf_counter()
-        run.ts, run.env_state, m = iteration(run.ts, run.env_state)
-        m = jax.device_get(m)
-        dt = time.perf_counter() - t
-        run.wall_s += dt
-        run.env_steps += learner.steps_per_iteration
-        metrics = {**{k: float(v) for k, v in m.items()},
-                   **_reward_terms(run.env_state), "perf/steps_per_s":
-                   learner.steps_per_iteration / dt,
-                   # training time of the whole run (iterations only, summed over resumes) and
-                   # this process's elapsed time (compile, evaluation, checkpoints included)
-                   "perf/train_s": run.wall_s, "perf/elapsed_s": time.perf_counter() - started}
-        last = it + 1 == end_it or (deadline is not None and time.perf_counter() >= deadline)
-        if evaluator is not None and (last or (cfg.eval_every and (it + 1) % cfg.eval_every == 0)):
-            ev, _ = evaluator(run.ts, jax.random.PRNGKey(cfg.seed + it))
-            metrics.update({k: float(v) for k, v in ev.items()})
-        if (it + 1) % cfg.log_every == 0 or last:
-            logger.log(run.env_steps, metrics)
-        if bar is not None:
-            bar.update(learner.steps_per_iteration)
-            bar.set_postfix({"steps/s": f"{metrics['perf/steps_per_s']:.3g}",
-                             "reward": f"{metrics['train/reward_per_step']:.4g}"}, refresh=False)
-        if last or time.perf_counter() - last_save > cfg.checkpoint_every_s:
-            save(run)
-            last_save = time.perf_counter()
-        if last:
-            break
+    # one process per host must agree on when to stop, so a multi-host run keeps the default
+    with stop_on_signal(jax.process_count() == 1) as stop:
+        for it in range(start_it, end_it):
+            metrics = _one_iteration(run, iteration, started)
+            last = (it + 1 == end_it or stop.requested
+                    or (deadline is not None and time.perf_counter() >= deadline))
+            if evaluator is not None and not stop.requested and (
+                    last or (cfg.eval_every and (it + 1) % cfg.eval_every == 0)):
+                ev, _ = evaluator(run.ts, jax.random.PRNGKey(cfg.seed + it))
+                metrics.update({k: float(v) for k, v in ev.items()})
+            if (it + 1) % cfg.log_every == 0 or last:
+                logger.log(run.env_steps, metrics)
+            if bar is not None:
+                bar.update(learner.steps_per_iteration)
+                bar.set_postfix({"steps/s": f"{metrics['perf/steps_per_s']:.3g}",
+                                 "reward": f"{metrics['train/reward_per_step']:.4g}"},
+                                refresh=False)
+            last = last or stop.requested  # also a signal that came during this iteration's log
+            if last or time.perf_counter() - last_save > cfg.checkpoint_every_s:
+                save(run)
+                last_save = time.perf_counter()
+            if last:
+                break
+    run.stopped_by = stop.signal
     if bar is not None:
         bar.close()
     if start_it == end_it:
         save(run)
     return metrics
+
+
+def _one_iteration(run: Run, iteration, started: float) -> dict:
+    """Run one compiled iteration; its metrics with the loop's own timing."""
+    t = time.perf_counter()
+    run.ts, run.env_state, m = iteration(run.ts, run.env_state)
+    m = jax.device_get(m)
+    dt = time.perf_counter() - t
+    run.wall_s += dt
+    run.env_steps += run.learner.steps_per_iteration
+    return {**{k: float(v) for k, v in m.items()},
+            **_reward_terms(run.env_state),
+            "perf/steps_per_s": run.learner.steps_per_iteration / dt,
+            # training time of the whole run (iterations only, summed over resumes) and this
+            # process's elapsed time (compile, evaluation, checkpoints included)
+            "perf/train_s": run.wall_s, "perf/elapsed_s": time.perf_counter() - started}
 
 
 def fill_replay(learner, iteration, ts, env_state):
