@@ -1,6 +1,7 @@
 """Sweeps: every vmapped member trains exactly as a single run with its seed and settings."""
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -114,3 +115,40 @@ def test_warp_members_equal_single_runs_on_the_model(model_dir):
             float(single_metrics["train/reward_per_step"]), rel=1e-5)
         for a, b in zip(jax.tree.leaves(single.actor), jax.tree.leaves(ts.actor), strict=True):
             np.testing.assert_allclose(b[k], a, rtol=2e-4, atol=2e-6)
+
+
+def test_a_stopped_sweep_resumes_to_the_end(model_dir, tmp_path, monkeypatch):
+    """`mjxfoot sweep` end to end (MuJoCo C: it compiles in seconds): Ctrl-C after the first
+    iteration stops it with a checkpoint; the next call goes on from there, logs every
+    iteration once, finishes both groups and writes the results; another sweep in the same
+    folder is refused."""
+    import os
+    import signal
+
+    spec = sweep.SweepSpec(
+        name="stop", preset="tiny", variant="rigid",
+        overrides=("env.impl=c", "ppo.worlds=2", "ppo.unroll=4", "ppo.epochs=1",
+                   "ppo.minibatches=2", "total_steps=24", "eval_worlds=2", "dynsyn.groups=4"),
+        seeds=(0, 1), groups=((), ("ppo.actor_hidden=8",)))
+    real_log = sweep.log_line
+
+    def log_then_signal(path, iteration, metrics, wall_s):
+        real_log(path, iteration, metrics, wall_s)
+        if iteration == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(sweep, "log_line", log_then_signal)
+    first = sweep.run_sweep(spec, tmp_path, model_dir, progress=False)
+    assert first == {"finished": False, "out": str(tmp_path), "groups_done": 0,
+                     "stopped_by": "SIGINT"}
+    monkeypatch.setattr(sweep, "log_line", real_log)
+    done = sweep.run_sweep(spec, tmp_path, model_dir, progress=False)
+    assert done["finished"] and done["members"] == 2 and done["groups"] == 2
+    for g in ("group0", "group1"):
+        logged = [json.loads(x)["iteration"]
+                  for x in (tmp_path / g / "sweep_metrics.jsonl").read_text().splitlines()]
+        assert logged == [1, 2, 3], g
+        assert len(json.loads((tmp_path / g / "done.json").read_text())["rows"]) == 2
+    assert "## group1: ppo.actor_hidden=8" in (tmp_path / "results.md").read_text()
+    with pytest.raises(ConfigError, match="holds another sweep"):
+        sweep.run_sweep(dataclasses.replace(spec, seeds=(0,)), tmp_path, model_dir)

@@ -183,9 +183,9 @@ EVAL_WORLDS = 16  # per member, when the config evaluates none during training
 
 
 def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=None,
-              progress: bool = True) -> list[dict] | None:
-    """Train one group's members together; their rows, or None if `deadline` cut it (resume
-    continues from the checkpoint)."""
+              progress: bool = True, stop=None) -> list[dict] | None:
+    """Train one group's members together; their rows, or None if `deadline` or a signal
+    (`stop`, an `interrupt.StopRequest`) cut it (resume continues from the checkpoint)."""
     from tqdm import tqdm
 
     from mjxfoot.envs import wrappers
@@ -228,7 +228,8 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
         wall += time.perf_counter() - t
         log_line(log, it + 1, metrics, wall)
         bar.update(1)
-        cut = deadline is not None and time.perf_counter() >= deadline
+        cut = (stop is not None and stop.requested) or (
+            deadline is not None and time.perf_counter() >= deadline)
         due = time.perf_counter() - last_save > cfg.checkpoint_every_s
         if cut or due or it + 1 == run.total_iterations:
             ckpt.save(it + 1, ts, env_state, {"wall_s": np.asarray(wall)},
@@ -260,7 +261,10 @@ def evaluate_members(evaluator, ts, seed: int) -> dict:
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, model_dir=None,
               max_seconds: float | None = None, progress: bool = True) -> dict:
-    """All groups in order, resuming where a previous call stopped."""
+    """All groups in order, resuming where a previous call stopped (`max_seconds` of wall
+    clock, Ctrl-C or SIGTERM end a call early, with a checkpoint)."""
+    from mjxfoot.rl.interrupt import stop_on_signal
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     saved = out / "sweep.json"
@@ -270,11 +274,15 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, model_dir=None,
     save_json(doc, saved)
     deadline = None if max_seconds is None else time.perf_counter() + max_seconds
     results = {}
-    for index in range(len(spec.groups)):
-        rows = run_group(spec, index, out, model_dir, deadline, progress)
-        if rows is None:
-            return {"finished": False, "out": str(out), "groups_done": len(results)}
-        results[f"group{index}: " + (" ".join(spec.groups[index]) or "base")] = rows
+    with stop_on_signal() as stop:
+        for index in range(len(spec.groups)):
+            # a signal during a group's last iteration lets that group finish, not the next
+            rows = None if stop.requested else run_group(spec, index, out, model_dir, deadline,
+                                                         progress, stop)
+            if rows is None:
+                return {"finished": False, "out": str(out), "groups_done": len(results),
+                        "stopped_by": stop.signal}
+            results[f"group{index}: " + (" ".join(spec.groups[index]) or "base")] = rows
     write_results(out, results, spec)
     return {"finished": True, "out": str(out), "results": str(out / "results.md"),
             "members": len(members(spec)), "groups": len(spec.groups)}
