@@ -246,6 +246,18 @@ def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     assert np.isfinite(out["eval/forward_speed"])
     causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
     assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
+    assert out["survived"] == round(2 * (1 - out["eval/fall_rate"]))
+    low, high = out["survived_ci95"]
+    assert low <= out["survived"] / 2 <= high
+
+
+def test_survival_interval_is_wilsons():
+    from mjxfoot.rl.evaluate import survival_interval
+
+    # by hand: p = 5/16, z = 1.96: (p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)
+    np.testing.assert_allclose(survival_interval(5, 16), [0.1416, 0.5560], atol=1e-4)
+    assert survival_interval(16, 16)[1] == pytest.approx(1.0)
+    assert survival_interval(0, 16)[0] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_same_seed_same_metrics(ppo_runs):
@@ -287,7 +299,6 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
         causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
         # a fall names at least one test
         assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
-
 
 def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):
     """`analyze --engine mjx`: MuJoCo C, restarted from each recorded MJX state, lands where

@@ -71,6 +71,15 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
     return jax.jit(run)
 
 
+def survival_interval(survived: int, worlds: int) -> list[float]:
+    """95 % Wilson interval of the fraction of episodes that do not fall: with 16 or 64
+    evaluation worlds the fraction alone says little (5 of 16 is 14-56 %)."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(survived, worlds).proportion_ci(0.95, method="wilson")
+    return [float(ci.low), float(ci.high)]
+
+
 def tracked_joint_names(env) -> list[str]:
     return [env.skeletal_names[i] for i in list(env.tracked)]
 
@@ -93,9 +102,11 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     compiled, compile_s = compile_fn(run, None, jax.random.PRNGKey(seed))
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
+    survived = int(round((1.0 - float(metrics["eval/fall_rate"])) * worlds))
     return {"variant": env_cfg.variant, "impl": env_cfg.impl, "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
+            "survived": survived, "survived_ci95": survival_interval(survived, worlds),
             "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),
                                                  map(float, per_joint), strict=True)),
             "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
