@@ -300,6 +300,7 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
         # a fall names at least one test
         assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
 
+
 def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):
     """`analyze --engine mjx`: MuJoCo C, restarted from each recorded MJX state, lands where
     MJX did at the end of the control interval; the report builds from it."""
