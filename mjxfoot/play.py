@@ -17,7 +17,7 @@ import numpy as np
 
 from mjxfoot.envs.imitation import ImitationEnv, any_fall, excitation
 from mjxfoot.envs.reference import lookup
-from mjxfoot.rl.evaluate import CAUSES, policy_env, tracked_joint_names
+from mjxfoot.rl.evaluate import CAUSES, policy_env, survival_interval, tracked_joint_names
 
 
 @dataclasses.dataclass
@@ -63,10 +63,12 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
     length = np.array([r["length"] for r in rows])
     sq = np.sum([r["sq"] for r in rows], axis=0) / max(length.sum(), 1)
     per_joint = np.rad2deg(np.sqrt(sq))
+    survived = sum(not r["fell"] for r in rows)
     return {"variant": variant, "episodes": episodes, "steps": steps, "action": action,
             "eval/episode_return": float(np.mean([r["ret"] for r in rows])),
             "eval/episode_length": float(length.mean()),
             "eval/fall_rate": float(np.mean([r["fell"] for r in rows])),
+            "survived": survived, "survived_ci95": survival_interval(survived, episodes),
             **fall_cause_rates([r["causes"] for r in rows]),
             "eval/forward_speed": float(np.sum([r["speed"] for r in rows]) / max(length.sum(), 1)),
             "eval/joint_rmse_deg": float(per_joint.mean()),

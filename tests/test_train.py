@@ -299,6 +299,8 @@ def test_play_runs_the_export_in_mujoco_c(ppo_runs, model_dir):
         causes = [v for k, v in out.items() if k.startswith("eval/fall_cause/")]
         # a fall names at least one test
         assert len(causes) == 5 and max(causes) <= out["eval/fall_rate"] <= sum(causes)
+        assert out["survived"] == round(1 - out["eval/fall_rate"])
+        assert out["survived_ci95"][0] <= out["survived"] <= out["survived_ci95"][1]
 
 
 def test_analysis_replays_the_batched_mjx_rollout_in_mujoco_c(ppo_runs, model_dir):
