@@ -46,7 +46,8 @@ STAGE2_CPU = "models/policies/stage2_flex_cpu.npz"
 def test_stage2_interim_carries_on_from_stage1_and_walks_longer_on_flex(model_dir):
     """The interim stage-2 policy (a CPU fine-tune of stage 1 on `flex`): its config and critic
     ship with it, so a GPU run continues from the export alone; on the deformable feet it stays
-    up far longer than stage 1 does (4 worlds, seed 0: 374 control steps against stage 1's 131)."""
+    up far longer than stage 1 does (4 worlds, seed 0: 490 control steps, 3 of 4 walk 10 s,
+    against stage 1's 131 and none)."""
     policy = NumpyPolicy.load(CHECKOUT / STAGE2_CPU)
     saved = json.loads((CHECKOUT / "models/policies/stage2_flex_cpu.config.json").read_text())
     assert policy.meta["config"] == saved and policy.meta["variant"] == "flex"
@@ -54,5 +55,5 @@ def test_stage2_interim_carries_on_from_stage1_and_walks_longer_on_flex(model_di
     assert policy.critic_layers and policy.lr_scale is not None
     out = evaluate_policy(policy, "flex", worlds=4, steps=500, seed=0, model_dir=model_dir,
                           impl="c")
-    assert out["eval/episode_length"] > 250, out
+    assert out["eval/episode_length"] > 400 and out["survived"] >= 2, out
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out

@@ -339,6 +339,22 @@ def test_wall_clock_budget_ends_the_chunk_with_a_checkpoint(ppo_runs, model_dir)
     assert int(again.ts.iteration) == start + 1
 
 
+def test_resume_drops_what_a_killed_run_logged_after_its_checkpoint(ppo_runs, model_dir):
+    """A run killed between checkpoints logged iterations that the resumed run trains and logs
+    again: they leave metrics.jsonl, so each step is logged once."""
+    tmp, _, _ = ppo_runs
+    shutil.copytree(tmp / "part", tmp / "killed")
+    log = tmp / "killed" / "metrics.jsonl"
+    logged = [json.loads(x) for x in log.read_text().splitlines()]
+    at_ckpt = max(r["env_steps"] for r in logged)
+    with open(log, "a") as f:  # two iterations past the checkpoint, then the kill
+        for extra in (1, 2):
+            f.write(json.dumps({"env_steps": at_ckpt + extra * 32, "train/x": 1.0}) + "\n")
+    run = loop.prepare(_cfg("ppo"), tmp / "killed", resume=True, model_dir=model_dir)
+    assert run.env_steps == at_ckpt
+    assert [json.loads(x) for x in log.read_text().splitlines()] == logged
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_run_with_a_checkpoint(ppo_runs, model_dir, sig):
     """Ctrl-C (or a scheduler's SIGTERM) during training: no further iteration, a checkpoint of

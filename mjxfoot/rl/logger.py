@@ -9,6 +9,22 @@ import warnings
 from pathlib import Path
 
 
+def drop_rows_after(path: str | os.PathLike, key: str, value: float) -> int:
+    """Remove the JSONL rows whose `key` exceeds `value`: what a killed run logged after the
+    checkpoint it resumes from, which the resumed run logs again (else curves run twice over
+    those steps). Written atomically; returns how many rows went."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    rows = path.read_text().splitlines()
+    keep = [r for r in rows if r.strip() and json.loads(r).get(key, -math.inf) <= value]
+    if len(keep) != len(rows):
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text("".join(r + "\n" for r in keep))
+        tmp.replace(path)
+    return len(rows) - len(keep)
+
+
 class MetricsLogger:
     def __init__(self, run_dir: str | os.PathLike, tensorboard: bool = True,
                  stdout_every: int = 0):

@@ -32,7 +32,7 @@ from mjxfoot.rl.config import TrainConfig
 from mjxfoot.rl.evaluate import make_evaluator
 from mjxfoot.rl.export import export_policy
 from mjxfoot.rl.interrupt import stop_on_signal
-from mjxfoot.rl.logger import MetricsLogger
+from mjxfoot.rl.logger import MetricsLogger, drop_rows_after
 from mjxfoot.rl.ppo import PPO
 from mjxfoot.rl.sac import SAC
 
@@ -153,6 +153,8 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
     run.env_state = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(key_env)
     if resume:
         _restore(run, saved_meta)
+        # a killed run logged past its last checkpoint; those iterations come again
+        drop_rows_after(run_dir / "metrics.jsonl", "env_steps", run.env_steps)
     elif init_policy is not None:
         run.ts = _warm_start_export(run, init_from, init_policy)
     elif init_from:

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxfoot.config_io import ConfigError, save_json
+from mjxfoot.rl.logger import drop_rows_after
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,14 +165,6 @@ def write_results(out: Path, results: dict, spec: SweepSpec) -> None:
     plot(results, out / "results.png")
 
 
-def _truncate_log(path: Path, iteration: int) -> None:
-    """Drop rows logged after the checkpoint a resumed group restarts from (a killed run)."""
-    if path.exists():
-        rows = [x for x in path.read_text().splitlines()
-                if json.loads(x)["iteration"] <= iteration]
-        path.write_text("".join(r + "\n" for r in rows))
-
-
 def log_line(path: Path, iteration: int, metrics: dict, wall_s: float) -> None:
     row = {"iteration": iteration, "wall_s": wall_s,
            **{k: np.asarray(v).tolist() for k, v in metrics.items()}}
@@ -217,7 +210,7 @@ def run_group(spec: SweepSpec, index: int, out: Path, model_dir=None, deadline=N
     ts, env_state = loop.fill_replay(learner, iteration, ts, env_state)
     log = gdir / "sweep_metrics.jsonl"
     start, wall = int(ts.iteration[0]), float(counters["wall_s"])
-    _truncate_log(log, start)
+    drop_rows_after(log, "iteration", start)  # a killed group logged past its checkpoint
     bar = tqdm(total=run.total_iterations, initial=start, desc=f"{spec.name} group {index} "
                f"({len(member_list)} runs)", unit="it", disable=not progress)
     last_save = time.perf_counter()
