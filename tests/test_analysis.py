@@ -142,6 +142,17 @@ def test_zmp_from_dynamics_matches_the_centre_of_pressure(built):
     np.testing.assert_allclose(z[loaded][5:], cop[5:], atol=5e-3)
 
 
+def test_report_says_above_or_below_rigid():
+    from mjxfoot.analysis.report import _cv_drop
+
+    def metrics(rigid, flex):
+        return {"rigid": {"cv": {"mean": rigid}}, "flex": {"cv": {"mean": flex}}}
+
+    assert _cv_drop(metrics(0.10, 0.066), "cv") == "flex 34.0 % below rigid"
+    assert _cv_drop(metrics(0.086, 0.123), "cv") == "flex 43.0 % above rigid"
+    assert _cv_drop(metrics(float("nan"), 0.1), "cv") is None
+
+
 def test_each_variant_can_have_its_own_policy():
     from mjxfoot.analysis.analyze import policies_for
     from mjxfoot.errors import MjxfootError

@@ -55,7 +55,10 @@ def _cv_drop(metrics: dict, key: str) -> str | None:
     if "rigid" not in metrics or "flex" not in metrics:
         return None
     r, f = metrics["rigid"][key]["mean"], metrics["flex"][key]["mean"]
-    return f"flex {100 * (1 - f / r):.1f} % below rigid" if r == r and f == f and r else None
+    if not (r == r and f == f and r):
+        return None
+    drop = 100 * (1 - f / r)
+    return f"flex {abs(drop):.1f} % {'below' if drop >= 0 else 'above'} rigid"
 
 
 def markdown(metrics: dict, figures: dict, info: dict) -> str:
