@@ -120,8 +120,8 @@ def test_warp_members_equal_single_runs_on_the_model(model_dir):
 def test_a_stopped_sweep_resumes_to_the_end(model_dir, tmp_path, monkeypatch):
     """`mjxfoot sweep` end to end (MuJoCo C: it compiles in seconds): Ctrl-C after the first
     iteration stops it with a checkpoint; the next call goes on from there, logs every
-    iteration once, finishes both groups and writes the results; another sweep in the same
-    folder is refused."""
+    iteration once, finishes and writes the results; another sweep in the same folder is
+    refused. (One group: a second would compile a second program, a minute on this CPU.)"""
     import os
     import signal
 
@@ -129,7 +129,7 @@ def test_a_stopped_sweep_resumes_to_the_end(model_dir, tmp_path, monkeypatch):
         name="stop", preset="tiny", variant="rigid",
         overrides=("env.impl=c", "ppo.worlds=2", "ppo.unroll=4", "ppo.epochs=1",
                    "ppo.minibatches=2", "total_steps=24", "eval_worlds=2", "dynsyn.groups=4"),
-        seeds=(0, 1), groups=((), ("ppo.actor_hidden=8",)))
+        seeds=(0, 1))
     real_log = sweep.log_line
 
     def log_then_signal(path, iteration, metrics, wall_s):
@@ -143,12 +143,11 @@ def test_a_stopped_sweep_resumes_to_the_end(model_dir, tmp_path, monkeypatch):
                      "stopped_by": "SIGINT"}
     monkeypatch.setattr(sweep, "log_line", real_log)
     done = sweep.run_sweep(spec, tmp_path, model_dir, progress=False)
-    assert done["finished"] and done["members"] == 2 and done["groups"] == 2
-    for g in ("group0", "group1"):
-        logged = [json.loads(x)["iteration"]
-                  for x in (tmp_path / g / "sweep_metrics.jsonl").read_text().splitlines()]
-        assert logged == [1, 2, 3], g
-        assert len(json.loads((tmp_path / g / "done.json").read_text())["rows"]) == 2
-    assert "## group1: ppo.actor_hidden=8" in (tmp_path / "results.md").read_text()
+    assert done["finished"] and done["members"] == 2 and done["groups"] == 1
+    logged = [json.loads(x)["iteration"]
+              for x in (tmp_path / "group0" / "sweep_metrics.jsonl").read_text().splitlines()]
+    assert logged == [1, 2, 3]
+    assert len(json.loads((tmp_path / "group0" / "done.json").read_text())["rows"]) == 2
+    assert "## group0: base" in (tmp_path / "results.md").read_text()
     with pytest.raises(ConfigError, match="holds another sweep"):
         sweep.run_sweep(dataclasses.replace(spec, seeds=(0,)), tmp_path, model_dir)
