@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjxfoot.retarget import ik
 from mjxfoot.retarget import markers as mk
 from mjxfoot.retarget.ik import apply_couplings
 from mjxfoot.retarget.sources import PointTrajectories
@@ -53,10 +54,15 @@ def _worst_joint_error(model_dir, qpos):
 @pytest.mark.parametrize("factors", [{}, {"pelvis": 1.03, "femur_r": 1.06, "femur_l": 1.06,
                                           "tibia_r": 1.08, "tibia_l": 1.08, "foot_r": 1.04,
                                           "foot_l": 1.04}], ids=["unscaled", "scaled"])
-def test_known_pose_recovered(model_dir, factors):
+def test_known_pose_recovered(model_dir, factors, monkeypatch):
     traj = _synthetic(model_dir, factors)
+    made, make = [], ik.make_solver
+    monkeypatch.setattr(ik, "make_solver", lambda *a: made.append(make(*a)) or made[-1])
     qpos, report = mk.retarget_points(traj, mk.opensim_markers, model_dir,
-                                      mk.MarkerSettings(scale=bool(factors)), progress=False)
+                                      mk.MarkerSettings(scale=bool(factors)), progress=False,
+                                      ik_settings=ik.IKSettings(chunk=len(traj.positions)))
+    # one solver, traced once, for every pass over the scaled and re-registered models
+    assert len(made) == 1 and made[0].jitted._cache_size() == 1
     worst, degrees = _worst_joint_error(model_dir, qpos)
     assert degrees < 0.5, (worst, degrees, report["scale_factors"])
     assert report["residual_mean_mm"] < 1.0

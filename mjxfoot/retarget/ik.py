@@ -18,6 +18,12 @@ import numpy as np
 from mjxfoot.mjx_import import mjx
 
 ROOT_JOINTS = 6  # MS-Human-700's root: six 1-DoF pelvis joints
+# Static (content-hashed) fields of an MJX model that moving a site or scaling a segment changes
+# but MJX's site kinematics never reads (mesh data; the sameframe flags, which only MuJoCo C and
+# Warp use): unshared, every new model retraces the solver (about 20 s for the full model's
+# kinematics under jacfwd on a CPU, per pass of a retarget).
+UNREAD_FIELDS = ("mesh_vert", "mesh_normal", "mesh_pos", "mesh_quat", "body_sameframe",
+                 "geom_sameframe", "site_sameframe")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,11 +84,20 @@ def site_positions(kin: Kinematics, x: jax.Array, mx=None) -> jax.Array:
     return mjx.kinematics(mx, d).site_xpos[kin.sites]
 
 
+def shared_statics(mx, like):
+    """`mx` with `like`'s `UNREAD_FIELDS` and geom bounds (collision data), where both have the
+    same sizes: copies of one model with moved sites or scaled segments trace as one program."""
+    if any(getattr(mx, f).shape != getattr(like, f).shape for f in UNREAD_FIELDS):
+        return mx
+    impl = mx._impl.replace(geom_rbound_hfield=like._impl.geom_rbound_hfield)
+    return mx.replace(_impl=impl, **{f: getattr(like, f) for f in UNREAD_FIELDS})
+
+
 def make_solver(kin: Kinematics, settings: IKSettings):
     """A jitted (mx, x0 [n], targets [C, M, 3], weights [C, M]) -> (x [C, n], err [C, M]).
 
     The MJX model is an argument, not a constant: models that differ only in numbers (registered
-    site positions) share one compilation."""
+    site positions, scaled segments) share one compilation (`shared_statics`)."""
     reg = np.ones(len(kin.free)) * settings.regularization
     reg[:ROOT_JOINTS] = 0.0
     lower, upper = jnp.asarray(kin.lower), jnp.asarray(kin.upper)
@@ -98,7 +113,7 @@ def make_solver(kin: Kinematics, settings: IKSettings):
         return jnp.clip(x + dx, lower, upper)
 
     @jax.jit
-    def solve(mx, x0, targets, weights):
+    def solve_jit(mx, x0, targets, weights):
         def frame(x, inputs):
             target, w = inputs
             x = jax.lax.fori_loop(0, settings.iterations,
@@ -109,6 +124,10 @@ def make_solver(kin: Kinematics, settings: IKSettings):
         safe = jnp.where(jnp.isfinite(targets), targets, 0.0)
         return jax.lax.scan(frame, x0, (safe, weights))[1]
 
+    def solve(mx, x0, targets, weights):
+        return solve_jit(shared_statics(mx, kin.mx), x0, targets, weights)
+
+    solve.jitted = solve_jit  # for tests: one trace per retarget
     return solve
 
 
