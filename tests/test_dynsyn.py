@@ -114,3 +114,25 @@ def test_shipped_groupings_match_the_models(built):
             assert len(quads) == 1
         assert g.group_of[g.muscle_names.index("vaslat_r")] != g.group_of[
             g.muscle_names.index("vaslat_l")]
+
+
+def test_other_settings_are_cached_and_never_rewrite_the_shipped_grouping(built, tmp_path,
+                                                                          monkeypatch):
+    from mjxfoot.rl import dynsyn
+
+    shipped = dynsyn.SHIPPED_DIR / "dynsyn_rigid.json"
+    before = shipped.read_bytes()
+    cfg = DynSynConfig(groups=4, episodes=2, restarts=2)
+    made = dynsyn.grouping_for(built["rigid"], cfg, cache=tmp_path)
+    assert made.groups == 4 and shipped.read_bytes() == before
+    assert len(list(tmp_path.glob("dynsyn_rigid_*.json"))) == 1
+
+    def no_compute(*_):
+        raise AssertionError("computed again")
+
+    monkeypatch.setattr(dynsyn, "_compute", no_compute)
+    again = dynsyn.grouping_for(built["rigid"], cfg, cache=tmp_path)
+    assert again.group_of.tolist() == made.group_of.tolist()
+    default = dynsyn.grouping_for(built["rigid"], DynSynConfig(), cache=tmp_path)
+    assert default.group_of.tolist() == Grouping.load(shipped).group_of.tolist()
+    assert len(list(tmp_path.glob("*.json"))) == 1  # the shipped settings are not cached

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -34,7 +35,9 @@ from mjxfoot.paths import MODELS
 from mjxfoot.policy import deterministic_action, grouped_action
 
 GROUPING_FILE = "dynsyn_{variant}.json"
-SHIPPED_DIR = MODELS / "dynsyn"
+SHIPPED_DIR = MODELS / "dynsyn"  # the default settings' groupings, in git: read, never written
+CACHE_ENV = "MJXFOOT_DYNSYN_CACHE"
+DEFAULT_CACHE = Path.home() / ".cache" / "mjxfoot" / "dynsyn"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,8 +91,9 @@ class Grouping:
             medoids = np.asarray(doc["medoids"], np.int32)
             names = tuple(doc["muscles"])
         except (OSError, ValueError, KeyError) as e:
-            raise ModelFormatError(f"{path}: not a DynSyn grouping file ({e}); rebuild it with "
-                                   "`mjxfoot dynsyn --variant V`") from e
+            raise ModelFormatError(f"{path}: not a DynSyn grouping file ({e}); restore a shipped "
+                                   "one (git checkout -- models/dynsyn) or delete a cached one "
+                                   "(it is computed again)") from e
         if len(group_of) != len(names) or group_of.min() < 0 or group_of.max() >= len(medoids):
             raise ModelFormatError(f"{path}: group indices do not match its muscle list")
         return cls(group_of, medoids, names, doc.get("variant", ""), float(doc.get("cost", 0)),
@@ -199,25 +203,51 @@ def _grouping_settings(cfg: DynSynConfig) -> dict:
     return {k: getattr(cfg, k) for k in keep}
 
 
-def grouping_for(built, cfg: DynSynConfig, directory: str | os.PathLike = SHIPPED_DIR) -> Grouping:
-    """The variant's grouping: the saved one if it was made with these settings, else computed
-    (seconds for rigid, under a minute for flex) and saved there when the folder is writable."""
-    path = Path(directory) / GROUPING_FILE.format(variant=built.variant)
+def grouping_for(built, cfg: DynSynConfig, shipped: str | os.PathLike = SHIPPED_DIR,
+                 cache: str | os.PathLike | None = None) -> Grouping:
+    """The variant's grouping: the shipped one where it was made with these settings, else the
+    one cached for these settings and this exact model, else computed (seconds for rigid, under
+    a minute for flex) and cached (`DEFAULT_CACHE`, or $MJXFOOT_DYNSYN_CACHE). The shipped files
+    are never rewritten: a tiny or swept run must not change what `paper` runs use."""
     names = tuple(built.model.actuator(i).name for i in range(built.model.nu))
-    if path.exists():
-        saved = Grouping.load(path)
-        if saved.settings == _grouping_settings(cfg) and saved.muscle_names == names:
-            return saved
+    settings = _grouping_settings(cfg)
+    name = GROUPING_FILE.format(variant=built.variant)
+    path = Path(shipped) / name
+    if path.exists() and _made_with(saved := Grouping.load(path), settings, names):
+        return saved
+    cache = Path(cache or os.environ.get(CACHE_ENV) or DEFAULT_CACHE).expanduser()
+    cached = cache / name.replace(".json", f"_{_digest(built.model, settings)}.json")
+    if cached.exists() and _made_with(saved := Grouping.load(cached), settings, names):
+        return saved
+    grouping = _compute(built, cfg)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        grouping.save(cached)
+    except OSError:  # a read-only home: computed again next time
+        pass
+    return grouping
+
+
+def _made_with(saved: Grouping, settings: dict, names: tuple[str, ...]) -> bool:
+    return saved.settings == settings and saved.muscle_names == names
+
+
+def _digest(model: mujoco.MjModel, settings: dict) -> str:
+    """Of the compiled model and the grouping settings: a changed model is grouped again."""
+    buf = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    h = hashlib.sha256(buf.tobytes())
+    h.update(json.dumps(settings, sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def _compute(built, cfg: DynSynConfig) -> Grouping:
     names_j = built.skeletal_joint_names
     dofs = np.asarray(built.skeletal_qvel)
     held = dofs[[i for i, n in enumerate(names_j) if n in ROOT_JOINTS]]
     m = built.model
     qpos0 = m.key_qpos[0].copy() if m.nkey else None
-    grouping = group_muscles(m, np.setdiff1d(dofs, held), held, cfg, built.variant, qpos0)
-    if os.access(path.parent if path.parent.exists() else path.parent.parent, os.W_OK):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        grouping.save(path)
-    return grouping
+    return group_muscles(m, np.setdiff1d(dofs, held), held, cfg, built.variant, qpos0)
 
 
 @struct.dataclass
