@@ -160,8 +160,7 @@ def analyze(policy_path: str, variants: list[str], out_dir: str, episodes: int =
                 "forefoot_peak_bw": metrics[v].get("forefoot_peak_N", {}).get("mean", np.nan) / bw,
                 **{f"human_{k}": x for k, x in ref.items()}}
     first = next(iter(episodes_by.values()))[1]
-    one = len(set(paths.values())) == 1  # the report names a shared policy once
-    info = {"policy": paths[variants[0]] if one else paths,
+    info = {"policy": policy_path if "=" not in policy_path else paths,
             "engines": engines, "episodes": episodes,
             "steps": steps or next(iter(episodes_by.values()))[0].config.episode_steps,
             "sample_hz": 1.0 / first[0].dt if first else 0.0,
