@@ -23,9 +23,15 @@ def env(model_dir):
 
 @pytest.fixture(scope="module")
 def fns(env):
-    return {"reset": jax.jit(env.reset), "step": jax.jit(env.step),
-            "batch_step": jax.jit(wrappers.batch_step(env)),
+    """The batched reset and step only: every test here runs on them, as training does (a
+    one-world reset and step beside them would be two more programs, about 80 s of compiling
+    on this CPU)."""
+    return {"batch_step": jax.jit(wrappers.batch_step(env)),
             "batch_reset": jax.jit(lambda k: wrappers.batch_reset(env, k, WORLDS))}
+
+
+def world(states, i=0):
+    return jax.tree.map(lambda x: x[i], states)
 
 
 def test_same_spaces_for_rigid_and_flex(env, model_dir):
@@ -39,7 +45,7 @@ def test_same_spaces_for_rigid_and_flex(env, model_dir):
 
 
 def test_reference_state_scores_max_tracking(env, fns):
-    state = fns["reset"](jax.random.PRNGKey(3))
+    state = world(fns["batch_reset"](jax.random.PRNGKey(3)))
     terms, causes = jax.jit(env._terms)(state.data, state.info)
     assert float(terms["joint_pos"]) == pytest.approx(1.0, abs=1e-5)
     assert float(terms["joint_vel"]) == pytest.approx(1.0, abs=1e-4)
@@ -49,7 +55,7 @@ def test_reference_state_scores_max_tracking(env, fns):
 
 def test_root_lag_ends_an_episode_only_when_asked(env, fns):
     """Standing still while the reference walks on: a fall with `max_root_lag`, else not."""
-    state = fns["reset"](jax.random.PRNGKey(3))
+    state = world(fns["batch_reset"](jax.random.PRNGKey(3)))
     forward = env.skel_q[env.forward]
     behind = state.data.replace(qpos=state.data.qpos.at[forward].add(-0.6))
     lagging = copy.copy(env)
@@ -63,12 +69,13 @@ def test_root_lag_ends_an_episode_only_when_asked(env, fns):
 
 def test_same_key_same_rollout_and_finite(env, fns):
     def rollout(seed):
-        s = fns["reset"](jax.random.PRNGKey(seed))
+        s = fns["batch_reset"](jax.random.PRNGKey(seed))
         key = jax.random.PRNGKey(seed + 100)
         out = []
         for _ in range(3):
             key, k = jax.random.split(key)
-            s = fns["step"](s, jax.random.uniform(k, (env.action_size,), minval=-1, maxval=1))
+            a = jax.random.uniform(k, (WORLDS, env.action_size), minval=-1, maxval=1)
+            s = fns["batch_step"](s, a)
             out.append(np.asarray(s.data.qpos))
         return np.array(out)
 
@@ -94,32 +101,39 @@ def test_nonfinite_world_is_reset_and_counted(env, fns):
 
 
 def test_termination_and_truncation_flags(env, fns):
-    state = fns["reset"](jax.random.PRNGKey(7))
-    last = state.replace(info={**state.info, "step": jnp.int32(env.config.episode_steps - 1)})
-    out = fns["step"](last, jnp.zeros(env.action_size))
-    assert bool(out.truncated) and not bool(out.terminated)
-    height = env.skeletal_names.index("pelvis_ty")
-    low = state.data.qpos.at[env.built.skeletal_qpos[height]].add(-0.6)
-    fell = fns["step"](state.replace(data=state.data.replace(qpos=low)), jnp.zeros(100))
-    assert bool(fell.terminated) and not bool(fell.truncated)
-    assert float(fell.metrics["reward/healthy"]) == 0.0
+    """World 0 at its episode's last step truncates; world 1 dropped 0.6 m falls; each flag
+    alone, and both worlds start again (the auto-reset) at step 0."""
+    state = fns["batch_reset"](jax.random.PRNGKey(7))
+    height = env.built.skeletal_qpos[env.skeletal_names.index("pelvis_ty")]
+    steps = state.info["step"].at[0].set(env.config.episode_steps - 1)
+    qpos = state.data.qpos.at[1, height].add(-0.6)
+    out = fns["batch_step"](state.replace(data=state.data.replace(qpos=qpos),
+                                          info={**state.info, "step": steps}),
+                            jnp.zeros((WORLDS, env.action_size)))
+    np.testing.assert_array_equal(np.asarray(out.truncated), [True, False])
+    np.testing.assert_array_equal(np.asarray(out.terminated), [False, True])
+    assert float(out.metrics["reward/healthy"][1]) == 0.0
+    assert float(out.metrics["reward/healthy"][0]) == 1.0
+    np.testing.assert_array_equal(np.asarray(out.info["step"]), [0, 0])
+    assert float(out.metrics["perf/nonfinite_resets"].sum()) == 0.0
 
 
 @pytest.mark.skipif(not backend.warp_installed(), reason="warp-lang not installed")
 def test_warp_env_agrees_with_the_jax_env_on_a_control_step(env, fns, model_dir):
     """impl=warp (MuJoCo Warp) and impl=jax from the same reset: same dynamics and reward (the
-    JAX side through the module's compiled single-world functions)."""
+    JAX side through the module's compiled batch functions: `batch_reset` splits its key into
+    the worlds' keys as this does)."""
     warp_env = ImitationEnv(EnvConfig.tiny(impl="warp"), model_dir=model_dir)
-    keys, a = jax.random.split(jax.random.PRNGKey(1), WORLDS), jnp.full(env.action_size, -0.5)
+    key, a = jax.random.PRNGKey(1), jnp.full(env.action_size, -0.5)
     base = warp_env.initial_data(WORLDS)
-    s = jax.jit(jax.vmap(lambda k: warp_env.reset(k, base)))(keys)
+    s = jax.jit(jax.vmap(lambda k: warp_env.reset(k, base)))(jax.random.split(key, WORLDS))
     theirs = jax.jit(jax.vmap(warp_env.step, in_axes=(0, None)))(s, a)
-    for i in range(WORLDS):
-        start = fns["reset"](keys[i])
-        np.testing.assert_allclose(s.obs[i], start.obs, atol=1e-3)
-        ours = fns["step"](start, a)
-        np.testing.assert_allclose(theirs.data.qpos[i], ours.data.qpos, atol=5e-3)
-        np.testing.assert_allclose(theirs.reward[i], ours.reward, rtol=2e-2)
+    start = fns["batch_reset"](key)
+    np.testing.assert_allclose(s.obs, start.obs, atol=1e-3)
+    ours = fns["batch_step"](start, jnp.broadcast_to(a, (WORLDS, env.action_size)))
+    assert not np.asarray(ours.terminated | ours.truncated).any()  # no auto-reset in between
+    np.testing.assert_allclose(theirs.data.qpos, ours.data.qpos, atol=5e-3)
+    np.testing.assert_allclose(theirs.reward, ours.reward, rtol=2e-2)
 
 
 def test_reference_is_grounded_for_each_foot(model_dir):
