@@ -38,7 +38,10 @@ def test_com_velocity_from_public_fields_equals_mujoco(built):
     mujoco.mj_forward(m, d)
     mujoco.mj_subtreeVel(m, d)
     mx = mjx.put_model(m)
-    dx = jax.jit(mjx.forward)(mx, mjx.make_data(mx).replace(qpos=d.qpos, qvel=d.qvel))
+    # kinematics and the COM quantities only: what cvel, xipos and subtree_com come from (a
+    # whole mjx.forward, collision and solver included, is a 30 s compile on a CPU)
+    velocities = jax.jit(lambda dx: mjx.com_vel(mx, mjx.com_pos(mx, mjx.kinematics(mx, dx))))
+    dx = velocities(mjx.make_data(mx).replace(qpos=d.qpos, qvel=d.qvel))
     ours = np.asarray(env._com_vel(dx))
     np.testing.assert_allclose(ours, d.subtree_linvel[env.pelvis], atol=2e-5)
     theirs = mjx.subtree_vel(mx, dx)._impl.subtree_linvel[env.pelvis]
