@@ -120,18 +120,17 @@ def test_termination_and_truncation_flags(env, fns):
 
 @pytest.mark.skipif(not backend.warp_installed(), reason="warp-lang not installed")
 def test_warp_env_agrees_with_the_jax_env_on_a_control_step(env, fns, model_dir):
-    """impl=warp (MuJoCo Warp) and impl=jax from the same reset: same dynamics and reward (the
-    JAX side through the module's compiled batch functions: `batch_reset` splits its key into
-    the worlds' keys as this does)."""
+    """impl=warp (MuJoCo Warp) and impl=jax from the same reset: same dynamics and reward, both
+    through the batch functions (`batch_reset` splits its key into the worlds' keys)."""
     warp_env = ImitationEnv(EnvConfig.tiny(impl="warp"), model_dir=model_dir)
-    key, a = jax.random.PRNGKey(1), jnp.full(env.action_size, -0.5)
-    base = warp_env.initial_data(WORLDS)
-    s = jax.jit(jax.vmap(lambda k: warp_env.reset(k, base)))(jax.random.split(key, WORLDS))
-    theirs = jax.jit(jax.vmap(warp_env.step, in_axes=(0, None)))(s, a)
-    start = fns["batch_reset"](key)
+    reset = jax.jit(lambda k: wrappers.batch_reset(warp_env, k, WORLDS))
+    step = jax.jit(wrappers.batch_step(warp_env))
+    key, a = jax.random.PRNGKey(1), jnp.full((WORLDS, env.action_size), -0.5)
+    s, start = reset(key), fns["batch_reset"](key)
     np.testing.assert_allclose(s.obs, start.obs, atol=1e-3)
-    ours = fns["batch_step"](start, jnp.broadcast_to(a, (WORLDS, env.action_size)))
-    assert not np.asarray(ours.terminated | ours.truncated).any()  # no auto-reset in between
+    theirs, ours = step(s, a), fns["batch_step"](start, a)
+    for out in (theirs, ours):  # no auto-reset in between
+        assert not np.asarray(out.terminated | out.truncated).any()
     np.testing.assert_allclose(theirs.data.qpos, ours.data.qpos, atol=5e-3)
     np.testing.assert_allclose(theirs.reward, ours.reward, rtol=2e-2)
 
