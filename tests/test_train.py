@@ -183,6 +183,25 @@ def test_warm_start_from_a_policy_export_fits_the_critic_first(ppo_runs, model_d
                      model_dir=model_dir)
 
 
+def test_a_warm_start_of_a_warm_start_continues_the_schedule(ppo_runs, model_dir, tmp_path):
+    """An export of a warm-started run (as the shipped stage-2 one, 1.65 M steps on top of
+    stage 1's 48 M) counts all its steps: the next warm start opens the DynSyn weights as far
+    as they were, not as far as its own run's steps alone would (which shut them to 0.04 of
+    the 0.5 the stage-2 policy had learnt with)."""
+    tmp, whole, _ = ppo_runs
+    with np.load(tmp / "whole" / "policy.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["init_env_steps"] = 1_000  # as if `whole` had itself started from a 1,000-step run
+    np.savez(tmp_path / "second.npz", **{**arrays, "meta": np.array(json.dumps(meta))})
+    third = loop.prepare(_cfg("ppo"), tmp_path / "third", init_from=tmp_path / "second.npz",
+                         model_dir=model_dir)
+    assert third.init_env_steps == whole.env_steps + 1_000
+    assert float(third.learner.amplitude(third.ts)) == pytest.approx(
+        float(whole.learner.action_map.amplitude(whole.env_steps + 1_000)))
+    assert float(third.learner.amplitude(third.ts)) > 2 * float(whole.learner.amplitude(whole.ts))
+
+
 def test_sac_resume_gives_the_same_next_update(model_dir, tmp_path):
     whole, resumed = _killed_and_resumed(_cfg("sac"), tmp_path, model_dir, first=1)
     assert _same(whole.ts, resumed.ts)  # including the replay buffer and target networks

@@ -135,7 +135,10 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         init_policy = NumpyPolicy.load(init_from) if _is_export(init_from) else None
         init_meta = (init_policy.meta if init_policy else
                      _init_meta(init_from) if init_from else None)
-        init_steps = int(init_meta["env_steps"]) if init_meta else 0
+        # all the steps the policy has trained for, its own warm starts' included: a chain
+        # (stage 1 -> a stage-2 chunk -> a stage-2 continuation) keeps the DynSyn schedule
+        init_steps = (int(init_meta["env_steps"]) + int(init_meta.get("init_env_steps", 0))
+                      if init_meta else 0)
     env = ImitationEnv(cfg.env, model_dir=model_dir)
     grouping = _grouping(cfg, env, run_dir, init_from, init_policy)
     action_map = _action_map(cfg, grouping, init_steps)
