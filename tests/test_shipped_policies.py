@@ -36,8 +36,7 @@ def test_stage1_walks_ten_seconds_in_mujoco_c(stage1, model_dir):
                           impl="c")
     assert out["impl"] == "c"
     assert out["eval/fall_rate"] <= 0.25, out  # 16 worlds here: none fell (docs/results.md)
-    # 1.394 measured, at the target band's edge (1.25 +- 0.15): room for another CPU's rounding
-    assert 1.10 <= out["eval/forward_speed"] <= 1.45, out  # 1.25 +- 0.15 m/s
+    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out  # 1.25 +- 0.15 m/s
     assert out["eval/joint_rmse_deg"] < 13.0, out  # 10.6 measured
 
 
