@@ -27,8 +27,13 @@ setup:
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e ".[dev]"
 
+# The suite is compile-bound (XLA compiles one program on one thread): two workers (pytest-xdist),
+# each module on one worker so its module-scope fixtures compile once: 14.6 min on the 2-core CPU
+# with a cold cache, 25 serially (2026-12-19). TEST_WORKERS=0 runs it in one process.
+TEST_WORKERS ?= 2
+
 test:
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 validate:
 	$(BIN)/mjxfoot validate-flex --out out/validate_flex.json
