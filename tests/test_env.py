@@ -139,11 +139,13 @@ def test_reference_is_grounded_for_each_foot(model_dir):
     """Each clip frame's root height is shifted so the variant's lowest contact point touches
     the floor: the shipped clip floats the rigid model up to ~27 mm in mid-stance and sinks the
     flex foot ~31 mm at heel strike; grounded, any phase starts within 0.5 mm of the floor.
-    Only the height column changes; `ground_reference=False` keeps the clip's heights."""
+    Only the height column changes; `ground_reference=False` keeps the clip's heights. Per
+    foot (`foot_heights`): in every frame one foot is down, and each is in swing for part of the
+    cycle (humans: about 40 %)."""
     import mujoco
 
     from mjxfoot import constants as c
-    from mjxfoot.envs.reference import lookup, lowest_point
+    from mjxfoot.envs.reference import foot_heights, lookup, lowest_point
 
     def heights(env, phases):
         m, d = env.built.model, mujoco.MjData(env.built.model)
@@ -172,6 +174,10 @@ def test_reference_is_grounded_for_each_foot(model_dir):
         dt = env.ref.dt  # the height velocity follows the shift (the clip loops)
         expect = (np.roll(env.ground_shift, -1) - np.roll(env.ground_shift, 1)) / (2 * dt)
         np.testing.assert_allclose(dz, expect, atol=1e-4)
+        feet = foot_heights(env.ref, env.built.model, env.built.skeletal_qpos)
+        assert np.abs(feet.min(axis=1)).max() < 5e-4, variant
+        swing = (feet > 5e-3).mean(axis=0)
+        assert np.all((0.3 < swing) & (swing < 0.6)), (variant, swing)
 
 
 def test_fall_cause_rates_count_episodes_per_test():

@@ -82,6 +82,45 @@ def ground(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
     return ref.replace(qpos=jnp.asarray(q, jnp.float32), qvel=jnp.asarray(v, jnp.float32)), shift
 
 
+def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray) -> np.ndarray:
+    """[T, 2]: each reference frame's lowest point of the right and the left foot above the
+    floor (m): the geoms under each calcaneus that touch the floor, and native flex vertices.
+
+    Where one foot's kinematics leave the ground (its swing) differs between foot models: the
+    deformable foot is one piece on the calcaneus, toes included, so on the same kinematics it
+    leaves the ground later than the rigid foot, whose toes bend (docs/results.md)."""
+    floor = model.geom(c.FLOOR_GEOM).id
+    sides = [_below(model, model.body(c.CALCANEUS_BODY[s]).id) for s in "rl"]
+    geoms = [[g for g in range(model.ngeom) if g != floor and _touches(model, g, floor)
+              and side[model.geom_bodyid[g]]] for side in sides]
+    verts = [side[model.flex_vertbodyid] for side in sides]
+    radius = np.repeat(model.flex_radius, model.flex_vertnum)
+    data = mujoco.MjData(model)
+    out = np.full((ref.qpos.shape[0], 2), np.inf)
+    for i, frame in enumerate(np.asarray(ref.qpos, np.float64)):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
+        data.qpos[skeletal_qpos] = frame
+        mujoco.mj_fwdPosition(model, data)
+        for j in range(2):
+            h = [mujoco.mj_geomDistance(model, data, g, floor, 10.0, None) for g in geoms[j]]
+            if verts[j].any():
+                z = data.flexvert_xpos[verts[j], 2] - radius[verts[j]]
+                h.append(float(z.min() - data.geom_xpos[floor, 2]))
+            out[i, j] = min(h)
+    return out
+
+
+def _below(model: mujoco.MjModel, root: int) -> np.ndarray:
+    """[nbody] bool: the body `root` and every body under it."""
+    mask = np.zeros(model.nbody, bool)
+    for b in range(model.nbody):
+        a = b
+        while a > 0 and a != root:
+            a = model.body_parentid[a]
+        mask[b] = a == root
+    return mask
+
+
 def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(qpos [n], qvel [n]) at time t (s), linear between frames, looping with forward advance."""
     n = ref.qpos.shape[0]
