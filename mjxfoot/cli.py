@@ -276,7 +276,8 @@ def cmd_eval(args) -> dict:
     policy = NumpyPolicy.load(args.policy)
     return {"policy": str(args.policy), **evaluate_policy(policy, args.variant, args.worlds,
                                                           args.steps, args.seed, args.model_dir,
-                                                          args.action, args.impl)}
+                                                          args.action, args.impl,
+                                                          args.score_clip)}
 
 
 def cmd_policy_clip(args) -> dict:
@@ -493,6 +494,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--impl", choices=("auto", "trained", "c", "jax", "warp"), default="auto",
                    help="the backend: auto = this machine's (MuJoCo C on a CPU, MuJoCo Warp or "
                    "MJX on a GPU); trained = the policy's own")
+    s.add_argument("--score-clip", default=None,
+                   help="also score the joint angles against this clip (.npz), the policy still "
+                   "observing its own: stage 2 on stage 1's own kinematics against the clip "
+                   "stage 1 tracked")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
     s = sub.add_parser("policy-clip", help="a reference clip from a policy's own rollout "

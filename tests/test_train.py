@@ -270,6 +270,24 @@ def test_eval_runs_the_export_without_training_code(ppo_runs, model_dir):
     assert low <= out["survived"] / 2 <= high
 
 
+def test_eval_scores_against_another_clip(ppo_runs, model_dir):
+    """`--score-clip`: the policy's own clip as the score gives the env's RMSE again; another
+    clip (stage 1's own kinematics) gives another, the episodes themselves unchanged."""
+    from mjxfoot.rl.evaluate import evaluate_policy
+
+    tmp, whole, _ = ppo_runs
+    policy = NumpyPolicy.load(tmp / "whole" / "policy.npz")
+    own = evaluate_policy(policy, worlds=2, steps=5, model_dir=model_dir,
+                          score_clip=whole.cfg.env.clip)
+    other = evaluate_policy(policy, worlds=2, steps=5, model_dir=model_dir,
+                            score_clip="models/clips/rigid_policy.npz")
+    assert own["eval/score_joint_rmse_deg"] == pytest.approx(own["eval/joint_rmse_deg"])
+    assert own["score_joint_rmse_deg_per_joint"] == pytest.approx(own["joint_rmse_deg_per_joint"])
+    assert other["eval/joint_rmse_deg"] == pytest.approx(own["eval/joint_rmse_deg"])
+    assert abs(other["eval/score_joint_rmse_deg"] - other["eval/joint_rmse_deg"]) > 0.1
+    assert set(other["score_joint_rmse_deg_per_joint"]) == set(other["joint_rmse_deg_per_joint"])
+
+
 def test_survival_interval_is_wilsons():
     from mjxfoot.rl.evaluate import survival_interval
 

@@ -76,11 +76,7 @@ class ImitationEnv:
         m = self.built.model
         self._initial = self.initial_data() if mjx_model else None
         self.skeletal_names = self.built.skeletal_joint_names
-        self.ref = from_clip(load_clip(config.clip, self.skeletal_names), self.skeletal_names)
-        self.ground_shift = np.zeros(self.ref.qpos.shape[0])
-        if config.ground_reference:
-            self.ref, self.ground_shift = ground(self.ref, m, self.built.skeletal_qpos,
-                                                 self.skeletal_names)
+        self.ref, self.ground_shift = self.load_reference(config.clip)
         self.skel_q = jnp.asarray(self.built.skeletal_qpos)
         self.skel_v = jnp.asarray(self.built.skeletal_qvel)
         coupled = {m.joint(m.eq_obj1id[i]).name for i in range(m.neq)
@@ -114,6 +110,14 @@ class ImitationEnv:
             out[name] = slice(start, start + size)
             start += size
         return out
+
+    def load_reference(self, clip) -> tuple:
+        """(Reference, per-frame ground shift [frames]) of a clip file on this model, grounded
+        as the config says: the env's own reference, or another one to score against."""
+        ref = from_clip(load_clip(clip, self.skeletal_names), self.skeletal_names)
+        if not self.config.ground_reference:
+            return ref, np.zeros(ref.qpos.shape[0])
+        return ground(ref, self.built.model, self.built.skeletal_qpos, self.skeletal_names)
 
     def _time(self, info) -> jnp.ndarray:
         return info["t0"] + info["step"] * self.config.ctrl_dt
@@ -192,9 +196,9 @@ class ImitationEnv:
         }
         return terms, causes
 
-    def tracking_error(self, data, info) -> jnp.ndarray:
-        """Tracked-joint error against the reference at the state's time, rad."""
-        q_ref = lookup(self.ref, self._time(info))[0]
+    def tracking_error(self, data, info, ref=None) -> jnp.ndarray:
+        """Tracked-joint error against the reference (or `ref`) at the state's time, rad."""
+        q_ref = lookup(self.ref if ref is None else ref, self._time(info))[0]
         return (data.qpos[self.skel_q] - q_ref)[self.tracked]
 
     FALL_CAUSES = ("pelvis_height", "trunk_tilt", "tracking", "root_lag")

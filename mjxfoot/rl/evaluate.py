@@ -20,8 +20,14 @@ def _count_causes(counts: dict, causes: dict, alive, nxt, finite) -> dict:
     return out | {"nonfinite": counts["nonfinite"] + (alive & ~finite)}
 
 
-def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record: bool = False):
+def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record: bool = False,
+                   score_ref=None):
     """A jitted (params, key) -> (metrics, per-joint RMSE in degrees [tracked joints]).
+
+    With `score_ref` (a Reference: `env.load_reference`), the joint errors are also taken
+    against it at the same times (`eval/score_joint_rmse_deg`, and its per-joint RMSE after the
+    env's): a policy trained on one clip scored on another, say stage 2 on its own-kinematics
+    clip against the clip stage 1 tracked.
 
     With `record`, also the trajectory: a dict of [steps, worlds, ...] arrays, the state before
     each control step (qpos, qvel, act), its excitation `ctrl` and `alive` (the gait analysis
@@ -32,40 +38,46 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
     steps = steps or env.config.episode_steps
     step = jax.vmap(env.step)
 
-    tracking_error = jax.vmap(env.tracking_error)
+    refs = (None,) if score_ref is None else (None, score_ref)  # None: the env's own
+    errors = [jax.vmap(lambda d, i, r=r: env.tracking_error(d, i, r)) for r in refs]
     # the step's fall tests again: env.step folds them into `terminated`, and its State (saved in
     # every checkpoint) does not carry them apart
     terms = jax.vmap(env._terms)
 
     def run(params, key):
         def one(carry, _):
-            s, alive, ret, length, sq, speed, causes = carry
+            s, alive, ret, length, sqs, speed, causes = carry
             action = policy_fn(params, s.obs)
             nxt = step(s, action)
             frame = ({"qpos": s.data.qpos, "qvel": s.data.qvel, "act": s.data.act,
                       "ctrl": excitation(action), "alive": alive,
                       "t0": s.info["t0"]} if record else None)
             w = alive.astype(jnp.float32)
-            err = jnp.nan_to_num(tracking_error(nxt.data, nxt.info)) * w[:, None]
+            sqs = tuple(sq + (jnp.nan_to_num(error(nxt.data, nxt.info)) * w[:, None])**2
+                        for sq, error in zip(sqs, errors, strict=True))
             vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
             finite = jax.vmap(_finite)(nxt)
             causes = _count_causes(causes, terms(nxt.data, nxt.info)[1], alive, nxt, finite)
             alive = alive & ~nxt.terminated & finite
-            return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sq + err**2,
+            return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sqs,
                     speed + w * vel, causes), frame
 
         z = jnp.zeros(worlds)
-        carry = (wrappers.reset_worlds(env, key, worlds), jnp.ones(worlds, bool), z, z,
-                 jnp.zeros((worlds, len(env.tracked))), z, {k: z for k in CAUSES})
-        (_, alive, ret, length, sq, speed, causes), traj = jax.lax.scan(one, carry, None,
-                                                                        length=steps)
+        sqs = tuple(jnp.zeros((worlds, len(env.tracked))) for _ in refs)
+        carry = (wrappers.reset_worlds(env, key, worlds), jnp.ones(worlds, bool), z, z, sqs, z,
+                 {k: z for k in CAUSES})
+        (_, alive, ret, length, sqs, speed, causes), traj = jax.lax.scan(one, carry, None,
+                                                                         length=steps)
         n = jnp.maximum(jnp.sum(length), 1.0)
-        per_joint = jnp.rad2deg(jnp.sqrt(jnp.sum(sq, axis=0) / n))
+        per_joint, *score = [jnp.rad2deg(jnp.sqrt(jnp.sum(sq, axis=0) / n)) for sq in sqs]
         metrics = {"eval/episode_return": jnp.mean(ret), "eval/episode_length": jnp.mean(length),
                    "eval/fall_rate": 1.0 - jnp.mean(alive.astype(jnp.float32)),
                    **{f"eval/fall_cause/{k}": jnp.mean(v) for k, v in causes.items()},
                    "eval/forward_speed": jnp.sum(speed) / n,
                    "eval/joint_rmse_deg": jnp.mean(per_joint)}
+        if score:
+            metrics["eval/score_joint_rmse_deg"] = jnp.mean(score[0])
+            per_joint = jnp.concatenate([per_joint, score[0]])
         return (metrics, per_joint, traj) if record else (metrics, per_joint)
 
     return jax.jit(run)
@@ -86,30 +98,37 @@ def tracked_joint_names(env) -> list[str]:
 
 def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
                     steps: int | None = None, seed: int = 0, model_dir=None,
-                    action: str | None = None, impl: str | None = None) -> dict:
+                    action: str | None = None, impl: str | None = None,
+                    score_clip=None) -> dict:
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
     its own config (`variant` overrides the model, `impl` the backend: `policy_env`);
-    `action`: mjxfoot.policy.ACTIONS."""
+    `action`: mjxfoot.policy.ACTIONS; `score_clip`: a clip to score the joints against too,
+    the policy still observing its own (`make_evaluator`)."""
     import time
 
     env = policy_env(ImitationEnv, policy, variant, model_dir, impl=impl)
     env_cfg = env.config
     action = policy.check_action(action)
+    score_ref = None if score_clip is None else env.load_reference(score_clip)[0]
     run = make_evaluator(env, lambda _, obs: policy.act(obs, xp=jnp, action=action), worlds,
-                         steps)
+                         steps, score_ref=score_ref)
     from mjxfoot.rl.loop import compile_fn  # here: the loop imports this module
 
     compiled, compile_s = compile_fn(run, None, jax.random.PRNGKey(seed))
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
     survived = int(round((1.0 - float(metrics["eval/fall_rate"])) * worlds))
+    names = tracked_joint_names(env)
+    per_joint = [float(x) for x in per_joint]  # the env clip's joints, then score_clip's
+    extra = {} if score_ref is None else {
+        "score_clip": str(score_clip),
+        "score_joint_rmse_deg_per_joint": dict(zip(names, per_joint[len(names):], strict=True))}
     return {"variant": env_cfg.variant, "impl": env_cfg.impl, "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
             "survived": survived, "survived_ci95": survival_interval(survived, worlds),
-            "joint_rmse_deg_per_joint": dict(zip(tracked_joint_names(env),
-                                                 map(float, per_joint), strict=True)),
-            "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
+            "joint_rmse_deg_per_joint": dict(zip(names, per_joint[:len(names)], strict=True)),
+            **extra, "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
 
 
 def policy_env(env_cls, policy, variant: str | None, model_dir=None, impl: str | None = None,
