@@ -288,6 +288,28 @@ def test_eval_scores_against_another_clip(ppo_runs, model_dir):
     assert set(other["score_joint_rmse_deg_per_joint"]) == set(other["joint_rmse_deg_per_joint"])
 
 
+def test_an_ended_evaluation_world_is_not_stepped_on(ppo_runs, model_dir):
+    """A world that fell keeps its state at the fall (stepped on, a fallen body under the
+    policy diverges and MuJoCo warns): a tracking bound no state meets ends every world at the
+    first step, and the recorded states stay put after it; the metrics are the first step's."""
+    from mjxfoot.envs.imitation import ImitationEnv
+    from mjxfoot.rl.evaluate import make_evaluator
+
+    _, whole, _ = ppo_runs
+    env = ImitationEnv(dataclasses.replace(whole.cfg.env, max_tracking_rms=1e-9), model_dir)
+    run = make_evaluator(env, lambda _, obs: jax.numpy.full((obs.shape[0], env.action_size),
+                                                            0.5), 2, steps=4, record=True)
+    metrics, per_joint, traj = jax.device_get(run(None, jax.random.PRNGKey(0)))
+    assert metrics["eval/episode_length"] == 1.0 and metrics["eval/fall_rate"] == 1.0
+    assert metrics["eval/fall_cause/tracking"] == 1.0
+    assert per_joint.shape == (1, len(env.tracked))
+    qpos = np.asarray(traj["qpos"])
+    assert not np.array_equal(qpos[0], qpos[1])  # the step it fell on is taken
+    np.testing.assert_array_equal(qpos[2], qpos[1])
+    np.testing.assert_array_equal(qpos[3], qpos[1])
+    assert not np.asarray(traj["alive"])[1:].any()
+
+
 def test_survival_interval_is_wilsons():
     from mjxfoot.rl.evaluate import survival_interval
 

@@ -22,19 +22,22 @@ def _count_causes(counts: dict, causes: dict, alive, nxt, finite) -> dict:
 
 def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record: bool = False,
                    score_ref=None):
-    """A jitted (params, key) -> (metrics, per-joint RMSE in degrees [tracked joints]).
+    """A jitted (params, key) -> (metrics, per-joint RMSE in degrees [references, tracked
+    joints]); row 0 is against the env's own clip.
 
     With `score_ref` (a Reference: `env.load_reference`), the joint errors are also taken
-    against it at the same times (`eval/score_joint_rmse_deg`, and its per-joint RMSE after the
-    env's): a policy trained on one clip scored on another, say stage 2 on its own-kinematics
-    clip against the clip stage 1 tracked.
+    against it at the same times (`eval/score_joint_rmse_deg`, row 1 of the per-joint RMSE): a
+    policy trained on one clip scored on another, say stage 2 on its own-kinematics clip against
+    the clip stage 1 tracked.
 
     With `record`, also the trajectory: a dict of [steps, worlds, ...] arrays, the state before
     each control step (qpos, qvel, act), its excitation `ctrl` and `alive` (the gait analysis
     replays it).
     `policy_fn(params, obs [B, n]) -> action [B, nu]` acts deterministically. An episode ends at
     its first fall or non-finite state; `steps` defaults to the env's episode length. Speeds and
-    joint errors are averaged over the steps before the fall."""
+    joint errors are averaged over the steps before the fall. A world that has ended stays in
+    its last finite state: stepping a fallen body on under a policy that no longer sees what it
+    was trained on diverges, and MuJoCo would warn of its instability for every such world."""
     steps = steps or env.config.episode_steps
     step = jax.vmap(env.step)
 
@@ -58,8 +61,9 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
             vel = jnp.nan_to_num(jax.vmap(env._com_vel)(nxt.data)[:, 0])
             finite = jax.vmap(_finite)(nxt)
             causes = _count_causes(causes, terms(nxt.data, nxt.info)[1], alive, nxt, finite)
+            kept = jax.vmap(_kept)(alive & finite, nxt, s)  # a world that ended is not stepped on
             alive = alive & ~nxt.terminated & finite
-            return (nxt, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sqs,
+            return (kept, alive, ret + w * jnp.nan_to_num(nxt.reward), length + w, sqs,
                     speed + w * vel, causes), frame
 
         z = jnp.zeros(worlds)
@@ -77,10 +81,18 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
                    "eval/joint_rmse_deg": jnp.mean(per_joint)}
         if score:
             metrics["eval/score_joint_rmse_deg"] = jnp.mean(score[0])
-            per_joint = jnp.concatenate([per_joint, score[0]])
+        per_joint = jnp.stack([per_joint, *score])
         return (metrics, per_joint, traj) if record else (metrics, per_joint)
 
     return jax.jit(run)
+
+
+def _kept(keep, new, old):
+    """One world's `new` State where `keep`, else `old` (vmapped: the data's own `where`, as
+    warp's contacts are the batch's, not per world)."""
+    rest = jax.tree.map(lambda a, b: jnp.where(keep, a, b), new.replace(data=None),
+                        old.replace(data=None))
+    return rest.replace(data=new.data.where(~keep, old.data))
 
 
 def survival_interval(survived: int, worlds: int) -> list[float]:
@@ -119,15 +131,14 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
     survived = int(round((1.0 - float(metrics["eval/fall_rate"])) * worlds))
     names = tracked_joint_names(env)
-    per_joint = [float(x) for x in per_joint]  # the env clip's joints, then score_clip's
-    extra = {} if score_ref is None else {
-        "score_clip": str(score_clip),
-        "score_joint_rmse_deg_per_joint": dict(zip(names, per_joint[len(names):], strict=True))}
+    own, *score = [dict(zip(names, map(float, row), strict=True)) for row in per_joint]
+    extra = {} if score_ref is None else {"score_clip": str(score_clip),
+                                          "score_joint_rmse_deg_per_joint": score[0]}
     return {"variant": env_cfg.variant, "impl": env_cfg.impl, "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
             "survived": survived, "survived_ci95": survival_interval(survived, worlds),
-            "joint_rmse_deg_per_joint": dict(zip(names, per_joint[:len(names)], strict=True)),
+            "joint_rmse_deg_per_joint": own,
             **extra, "perf/compile_s": compile_s, "perf/run_s": time.perf_counter() - t}
 
 
