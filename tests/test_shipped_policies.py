@@ -60,3 +60,22 @@ def test_stage2_interim_carries_on_from_stage1_and_walks_longer_on_flex(model_di
     assert out["eval/episode_length"] > 400 and out["survived"] >= 2, out
     # 1.394 measured, at the target band's edge (1.25 +- 0.15): room for another CPU's rounding
     assert 1.10 <= out["eval/forward_speed"] <= 1.45, out
+
+
+STAGE1_KQ2 = "models/policies/stage1_rigid_kq2.npz"
+
+
+def test_stage1_at_the_papers_tracking_scale_tracks_closer(model_dir):
+    """Stage 1 fine-tuned on the GPU at the paper's tracking scale (k_q = 2 for 0.5): it walks
+    as stage 1 does and tracks the clip closer (4 worlds, seed 0: 4 of 4 walk 10 s at 1.301 m/s,
+    RMSE 6.80 deg against stage 1's 10.6)."""
+    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2)
+    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2.config.json").read_text())
+    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    assert saved["env"]["joint_pos_scale"] == 2.0
+    assert policy.meta["init_env_steps"] == 48_103_424  # stage 1's rigid-ppo-v4
+    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
+                          impl="c")
+    assert out["eval/fall_rate"] <= 0.25, out
+    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    assert out["eval/joint_rmse_deg"] < 8.5, out  # 6.80 measured; stage 1 10.6
