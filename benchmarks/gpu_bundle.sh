@@ -11,11 +11,25 @@
 #   ../shared/tools/device-wheels.sh tqdm tensorboardX
 #   mkdir -p .devshared/models && cp -r ../shared/models/ms-human-700 .devshared/models/
 #   for p in /.whl/ /.devshared/ /.devruns/; do echo $p >> .git/info/exclude; done)
+# The tree grows with each commit; once a part no longer fits ("the working tree is larger than
+# 64 MiB"), RESPLIT=1 bash benchmarks/gpu_bundle.sh only moves the cut between the two parts.
 set -euo pipefail
 # a part's budget: the carry limit (64 MiB) less the working tree (tracked and untracked files
-# that git does not ignore, which travel with every call) and 1 MiB to spare for later commits
+# that git does not ignore, which travel with every call) and 0.5 MiB to spare for later commits
+# (1 MiB left too little once the tree held 13 MB, 2026-12-19)
 tree=$(git ls-files -z --cached --others --exclude-standard | du -cb --files0-from=- | tail -1 | cut -f1)
-limit=$(( (63 * 1024 * 1024) - tree ))
+limit=$(( (64 * 1024 * 1024) - (512 * 1024) - tree ))
+split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full
+  local first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) ))
+  head -c "$first" "$1" > .devpack1/warp.1
+  tail -c +$(( first + 1 )) "$1" > .devpack2/warp.2
+  [ "$(stat -c %s .devpack2/warp.2)" -le "$limit" ] || { echo "warp.2 is over the carry limit"; exit 1; }
+}
+if [ "${RESPLIT:-0}" = 1 ]; then
+  joined=$(mktemp); trap 'rm -f "$joined"' EXIT
+  cat .devpack1/warp.1 .devpack2/warp.2 > "$joined" && split_warp "$joined"
+  du -cb .devpack1/* ; du -cb .devpack2/*; exit 0
+fi
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
 python3 -m pip download -q --no-deps --only-binary=:all: --platform manylinux_2_28_x86_64 \
@@ -30,9 +44,6 @@ tar cf - -C "$work/base" site devshared | xz -T0 -7 > "$work/base.tar.xz"
 tar cf - -C "$work/warp" site | xz -T0 -7 > "$work/warp.tar.xz"
 rm -rf .devpack1 .devpack2 && mkdir -p .devpack1 .devpack2
 cp "$work/base.tar.xz" .devpack1/
-first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) ))
-head -c "$first" "$work/warp.tar.xz" > .devpack1/warp.1
-tail -c +$(( first + 1 )) "$work/warp.tar.xz" > .devpack2/warp.2
-[ "$(stat -c %s .devpack2/warp.2)" -le "$limit" ] || { echo "warp.2 is over the carry limit"; exit 1; }
+split_warp "$work/warp.tar.xz"
 for p in .devpack1 .devpack2; do grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude; done
 du -cb .devpack1/* ; du -cb .devpack2/*
