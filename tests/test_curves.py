@@ -7,7 +7,7 @@ import pytest
 
 from mjxfoot.cli import main
 from mjxfoot.errors import MjxfootError
-from mjxfoot.rl.curves import EPISODE_STEPS, last_eval, load_run, series
+from mjxfoot.rl.curves import EPISODE_STEPS, last_eval, load_run, series, smoothed
 
 
 def _run(tmp_path, name, evals):
@@ -44,6 +44,16 @@ def test_steps_per_episode_from_episodes_ended(tmp_path):
     assert list(x[:3]) == [1000, 2000, 3000]
     np.testing.assert_allclose(y, 1000.0 / np.arange(1, 41))
     assert series(rows[:1], EPISODE_STEPS)[0].size == 0
+
+
+def test_steps_per_episode_is_smoothed_as_a_ratio_of_sums(tmp_path):
+    rows = load_run(_run(tmp_path, "a", 41))
+    x, y = smoothed(rows, EPISODE_STEPS, 5)
+    # iterations 1-5: 5,000 steps over 1+2+3+4+5 = 15 episodes (the mean of the ratios: 457)
+    assert x[0] == 5000 and y[0] == pytest.approx(5000 / 15)
+    np.testing.assert_allclose(y[-1], 5000 / sum(range(36, 41)))
+    _, reward = smoothed(rows, "train/reward_per_step", 5)
+    assert reward[0] == pytest.approx(3.0)  # other training metrics: the running mean
 
 
 def test_cli_draws_runs_side_by_side(tmp_path, capsys):

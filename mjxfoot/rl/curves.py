@@ -52,16 +52,42 @@ def series(rows: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
     return x, y
 
 
-def _steps_per_episode(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+def _steps_per_episode(rows: list[dict], smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    x, steps, ended = _steps_and_episodes(rows)
+    if len(x) >= smooth > 1:
+        # a ratio is smoothed as a ratio of sums: the running mean of per-iteration ratios let
+        # a warm start's first iterations (all worlds alive, one episode ended in 131 k steps)
+        # spike the panel to 27,500 (2026-12-19)
+        window = np.ones(smooth)
+        x = x[smooth - 1:]
+        steps, ended = (np.convolve(a, window, mode="valid") for a in (steps, ended))
+    keep = ended > 0
+    return x[keep], steps[keep] / ended[keep]
+
+
+def _steps_and_episodes(rows: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per logged iteration: env steps, steps since the last one, episodes ended."""
     pts, before = [], None
     for r in rows:
-        if "train/episodes_ended" in r and before is not None and r["train/episodes_ended"] > 0:
-            pts.append((r["env_steps"], (r["env_steps"] - before) / r["train/episodes_ended"]))
+        if "train/episodes_ended" in r and before is not None:
+            pts.append((r["env_steps"], r["env_steps"] - before, r["train/episodes_ended"]))
         if "train/episodes_ended" in r or before is None:
             before = r["env_steps"]
     if not pts:
-        return np.zeros(0), np.zeros(0)
-    x, y = np.asarray(pts, float).T
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    x, steps, ended = np.asarray(pts, float).T
+    return x, steps, ended
+
+
+def smoothed(rows: list[dict], metric: str, smooth: int) -> tuple[np.ndarray, np.ndarray]:
+    """`series`, training metrics smoothed over `smooth` logged iterations (a running mean;
+    EPISODE_STEPS as all steps over all episodes ended in the window); evaluations as logged."""
+    if metric == EPISODE_STEPS:
+        return _steps_per_episode(rows, smooth)
+    x, y = series(rows, metric)
+    if not metric.startswith("eval/") and len(y) >= smooth > 1:
+        y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
+        x = x[smooth - 1:]
     return x, y
 
 
@@ -94,10 +120,7 @@ def plot_curves(runs: dict[str, list[dict]], path: str | os.PathLike,
     for ax, (metric, title) in zip(axes.flat, [p for row in PANELS for p in row], strict=True):
         drawn = 0
         for i, (label, rows) in enumerate(runs.items()):
-            x, y = series(rows, metric)
-            if not metric.startswith("eval/") and len(y) >= smooth > 1:
-                y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
-                x = x[smooth - 1:]
+            x, y = smoothed(rows, metric, smooth)
             ax.plot(x / 1e6, y, label=label, color=f"C{i}", ms=3,
                     marker="o" if 0 < len(x) < 30 else None)
             drawn += len(x)
