@@ -58,9 +58,7 @@ def _steps_per_episode(rows: list[dict], smooth: int = 1) -> tuple[np.ndarray, n
         # a ratio is smoothed as a ratio of sums: the running mean of per-iteration ratios let
         # a warm start's first iterations (all worlds alive, one episode ended in 131 k steps)
         # spike the panel to 27,500 (2026-12-19)
-        window = np.ones(smooth)
-        x = x[smooth - 1:]
-        steps, ended = (np.convolve(a, window, mode="valid") for a in (steps, ended))
+        x, steps, ended = x[smooth - 1:], _window_sum(steps, smooth), _window_sum(ended, smooth)
     keep = ended > 0
     return x[keep], steps[keep] / ended[keep]
 
@@ -86,9 +84,13 @@ def smoothed(rows: list[dict], metric: str, smooth: int) -> tuple[np.ndarray, np
         return _steps_per_episode(rows, smooth)
     x, y = series(rows, metric)
     if not metric.startswith("eval/") and len(y) >= smooth > 1:
-        y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
-        x = x[smooth - 1:]
+        x, y = x[smooth - 1:], _window_sum(y, smooth) / smooth
     return x, y
+
+
+def _window_sum(a: np.ndarray, n: int) -> np.ndarray:
+    """Sums over each run of n consecutive values (len(a) - n + 1 of them)."""
+    return np.convolve(a, np.ones(n), mode="valid")
 
 
 def last_eval(rows: list[dict]) -> dict:
