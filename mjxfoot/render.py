@@ -87,6 +87,21 @@ def record_states(env, policy, seconds: float, fps: int, seed: int = 0) -> np.nd
     return np.array(frames)
 
 
+def check_renderer(mujoco) -> None:
+    """Say why `mujoco.Renderer` is missing: mujoco's `__init__` drops it without a word when its
+    OpenGL bindings fail to import (a GPU machine's image without PyOpenGL did, 2026-12-20)."""
+    if hasattr(mujoco, "Renderer"):
+        return
+    try:
+        import OpenGL  # noqa: F401  (PyOpenGL: mujoco's EGL and OSMesa contexts are built on it)
+    except ImportError as err:
+        raise MjxfootError(f"MuJoCo's renderer is not available: PyOpenGL does not import "
+                           f"({err}); install it (pip install PyOpenGL)") from err
+    raise MjxfootError("MuJoCo's renderer is not available (mujoco.Renderer did not import); "
+                       "check the OpenGL backend with python -c 'import "
+                       "mujoco.rendering.classic.renderer'")
+
+
 def render_frames(built, states: np.ndarray, view: View = View(), track_body: int = 1):
     """RGB frames [F, H, W, 3] of `states` (rows of `record_states`) of a `BuiltModel`."""
     import copy
@@ -105,6 +120,7 @@ def render_frames(built, states: np.ndarray, view: View = View(), track_body: in
     opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = view.contacts
     opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = view.contacts
     nq, nv = model.nq, model.nv
+    check_renderer(mujoco)
     try:
         renderer = mujoco.Renderer(model, view.height, view.width)
     except Exception as err:  # no GL context: say how to get one

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mjxfoot.errors import MjxfootError
-from mjxfoot.render import check_output, write
+from mjxfoot.render import check_output, check_renderer, write
 
 PROBE = ("import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string("
          "'<mujoco><worldbody><geom size=\".1\"/></worldbody></mujoco>'), 8, 8); r.close()")
@@ -47,6 +47,18 @@ def test_writers_keep_every_frame(tmp_path):
 def test_bad_output_name_is_refused():
     with pytest.raises(MjxfootError, match="--out"):
         check_output("walk.avi")
+
+
+def test_a_missing_renderer_names_pyopengl(monkeypatch):
+    """mujoco drops `Renderer` silently when PyOpenGL is missing (a GPU machine's image): the
+    error says what to install, not `AttributeError: ... no attribute 'Renderer'`."""
+    import mujoco
+
+    check_renderer(mujoco)  # here it imports: nothing to say
+    monkeypatch.delattr(mujoco, "Renderer", raising=False)
+    monkeypatch.setitem(sys.modules, "OpenGL", None)  # `import OpenGL` now fails
+    with pytest.raises(MjxfootError, match="pip install PyOpenGL"):
+        check_renderer(mujoco)
 
 
 def test_render_reference_playback(gl, model_dir, tmp_path):
