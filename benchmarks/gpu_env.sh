@@ -33,4 +33,17 @@ elif [ -d .whl ]; then
 else
   echo "gpu_env.sh: no pack here: carry .devpack1 (benchmarks/gpu_bundle.sh) or .whl"; return 3 2>/dev/null || exit 3
 fi
+# Headless rendering (mjxfoot render, issue 8): the image has no PyOpenGL, without which mujoco
+# drops its Renderer (2026-12-20), and maybe no GL loaders. A call that renders carries .gl/
+# (PyOpenGL's wheel and libglvnd's debs; docs/training_log.md says how to fill it): kept in /tmp
+# while the machine is warm.
+if [ -d .gl ] && [ ! -d /tmp/glsite/OpenGL ]; then
+  for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/glsite .gl/*.whl
+fi
+if [ -d /tmp/glsite/OpenGL ]; then
+  export PYTHONPATH=${PYTHONPATH:+$PYTHONPATH:}/tmp/glsite MUJOCO_GL=${MUJOCO_GL:-egl}
+  egl=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json  # the card's EGL driver
+  [ -f $egl ] && export __EGL_VENDOR_LIBRARY_FILENAMES=${__EGL_VENDOR_LIBRARY_FILENAMES:-$egl}
+fi
 export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1 MJXFOOT_JAX_CACHE=/tmp/jaxcache WARP_CACHE_PATH=/tmp/warpcache
