@@ -40,26 +40,24 @@ def test_stage1_walks_ten_seconds_in_mujoco_c(stage1, model_dir):
     assert out["eval/joint_rmse_deg"] < 13.0, out  # 10.6 measured
 
 
-STAGE2_CPU = "models/policies/stage2_flex_cpu.npz"
+STAGE2 = "models/policies/stage2_flex.npz"
 
 
-def test_stage2_interim_carries_on_from_stage1_and_walks_longer_on_flex(model_dir):
-    """The interim stage-2 policy (a CPU fine-tune of stage 1 on `flex`): its config and critic
-    ship with it, so a GPU run continues from the export alone; on the deformable feet it stays
-    up far longer than stage 1 does (4 worlds, seed 0: 500 control steps, 4 of 4 walk 10 s at
-    1.394 m/s, against stage 1's 131 and none)."""
-    policy = NumpyPolicy.load(CHECKOUT / STAGE2_CPU)
-    saved = json.loads((CHECKOUT / "models/policies/stage2_flex_cpu.config.json").read_text())
+def test_stage2_walks_on_the_deformable_feet(model_dir):
+    """Stage 2 (stage 1 at k_q = 2 trained on `flex` on the GPU): its config and critic ship with
+    it, its steps count from stage 1's, and it walks on the deformable feet where stage 1 falls
+    (4 worlds, seed 0: 4 of 4 walk 10 s at 1.379 m/s, RMSE 8.92 deg; stage 1 alone: 73.6 control
+    steps, all falling)."""
+    policy = NumpyPolicy.load(CHECKOUT / STAGE2)
+    saved = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
     assert policy.meta["config"] == saved and policy.meta["variant"] == "flex"
-    # from the 1.65 M-step export it went on from (whose own start, stage 1, its meta does not
-    # count: warm starts counted only the last run until 2026-12-18, docs/training.md)
-    assert policy.meta["init_env_steps"] == 1_652_736
+    assert policy.meta["init_env_steps"] == 97_386_496  # rigid-ppo-v4 and rigid-kq2
     assert policy.critic_layers and policy.lr_scale is not None
     out = evaluate_policy(policy, "flex", worlds=4, steps=500, seed=0, model_dir=model_dir,
                           impl="c")
-    assert out["eval/episode_length"] > 400 and out["survived"] >= 2, out
-    # 1.394 measured, at the target band's edge (1.25 +- 0.15): room for another CPU's rounding
-    assert 1.10 <= out["eval/forward_speed"] <= 1.45, out
+    assert out["eval/fall_rate"] <= 0.25, out
+    assert 1.10 <= out["eval/forward_speed"] <= 1.45, out  # 1.379 measured, near the band's edge
+    assert out["eval/joint_rmse_deg"] < 11.0, out  # 8.92 measured; the CPU's interim 15.0
 
 
 STAGE1_KQ2 = "models/policies/stage1_rigid_kq2.npz"
