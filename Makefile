@@ -28,8 +28,10 @@ setup:
 	$(BIN)/pip install -q -e ".[dev]"
 
 # The suite is compile-bound (XLA compiles one program on one thread): two workers (pytest-xdist),
-# each module on one worker so its module-scope fixtures compile once: 14.6 min on the 2-core CPU
-# with a cold cache, 25 serially (2026-12-19). TEST_WORKERS=0 runs it in one process.
+# each module on one worker so its module-scope fixtures compile once: 14.6 and 33.7 min on two
+# 2-core CPUs with a cold cache (2026-12-19; a clean clone here took 33.7 again on 2026-12-20, its
+# slowest tests the first compile of each backend's step, 2-5 min each), 25 serially on the
+# first. TEST_WORKERS=0 runs it in one process.
 TEST_WORKERS ?= 2
 
 test:
