@@ -27,7 +27,7 @@ def _speed(clip, loop):
 
 
 @pytest.mark.parametrize("name", ["msgym_walk", "opensim_walk", "opensim_walk_cycle",
-                                  "rigid_policy"])
+                                  "rigid_policy", "rigid_kq2_policy"])
 def test_clip_loads_and_is_in_range(built, joint_names, name):
     clip = load_clip(CLIPS / f"{name}.npz", joint_names)
     m = built["rigid"].model
