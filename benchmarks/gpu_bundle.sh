@@ -7,7 +7,7 @@
 # So the machine's first call (carry [".devpack1"]) can already run JAX-backend work, and the
 # second (carry [".devpack2"], while warm) adds MuJoCo Warp; benchmarks/gpu_env.sh unpacks them.
 # Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/;
-# in a fresh checkout, about 4 minutes in all:
+# in a fresh checkout, about 10 minutes in all:
 #   ../shared/tools/device-wheels.sh tqdm tensorboardX
 #   mkdir -p .devshared/models && cp -r ../shared/models/ms-human-700 .devshared/models/
 #   for p in /.whl/ /.devshared/ /.devruns/; do echo $p >> .git/info/exclude; done)
@@ -40,8 +40,10 @@ for w in "$work"/wheels/*.whl; do extract_wheel "$w" "$work/warp/site"; done
 # warp's CPU compiler (warp-clang.so, 69 MB) is optional at runtime; the GPU runs CUDA kernels
 rm -rf "$work"/warp/site/warp/bin/warp-clang.so "$work"/warp/site/warp/examples "$work"/warp/site/warp/tests
 cp -r .devshared/models "$work/base/devshared/"
-tar cf - -C "$work/base" site devshared | xz -T0 -7 > "$work/base.tar.xz"
-tar cf - -C "$work/warp" site | xz -T0 -7 > "$work/warp.tar.xz"
+# -9e: 3.5 MB smaller than -7 for the same tars (2026-12-20), room the tree grows into; about 7
+# minutes on 2 cores
+tar cf - -C "$work/base" site devshared | xz -T0 -9e > "$work/base.tar.xz"
+tar cf - -C "$work/warp" site | xz -T0 -9e > "$work/warp.tar.xz"
 rm -rf .devpack1 .devpack2 && mkdir -p .devpack1 .devpack2
 cp "$work/base.tar.xz" .devpack1/
 split_warp "$work/warp.tar.xz"
