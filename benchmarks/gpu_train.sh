@@ -41,7 +41,9 @@ else
     args+=(--init-from "/tmp/runs/$INIT")
   fi
 fi
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
+# the card into the log, not a file of its own: a call returns at most 8 files (device README),
+# and the chunk needs 6 of them (log, metrics, export, the pack's parts), leaving 2 for others
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a "$OUT/train_$NAME.log"
 # Watchdog: a new process on a warm persistent cache once hung before its first iteration on
 # an H100 (2026-12-15, no output, cause unknown). If the run logs no metrics line within FIRST_S
 # seconds (its first comes once the programs are compiled), dump every thread's stack
@@ -95,3 +97,5 @@ echo "train rc=$rc"; tail -c 2000 "$OUT/train_$NAME.log"
 pack
 cp "/tmp/runs/$NAME/policy.npz" "$OUT/policy_$NAME.npz" 2>/dev/null
 ls -la "$OUT"
+n=$(find "$OUT" -type f -not -path "*/.new_*" | wc -l)
+[ "$n" -le 8 ] || echo "gpu_train.sh: WARNING: $n files under \$OUT, the device tool returns 8: the pack's parts come last and are left out; write less beside the chunk"
