@@ -28,10 +28,10 @@ setup:
 	$(BIN)/pip install -q -e ".[dev]"
 
 # The suite is compile-bound (XLA compiles one program on one thread): two workers (pytest-xdist),
-# each module on one worker so its module-scope fixtures compile once: 14.6 and 33.7 min on two
-# 2-core CPUs with a cold cache (2026-12-19; a clean clone here took 33.7 again on 2026-12-20, its
-# slowest tests the first compile of each backend's step, 2-5 min each), 25 serially on the
-# first. TEST_WORKERS=0 runs it in one process.
+# each module on one worker so its module-scope fixtures compile once: 14.2 min with a cold cache
+# on this repository's 2-core CPU (2026-12-20, 10:05 UTC; the same machine took 33.7 min earlier
+# that day, when its compiles ran 2.4x slower: docs/benchmarks.md), its slowest tests the first
+# compile of each backend's step; 25 min serially. TEST_WORKERS=0 runs it in one process.
 TEST_WORKERS ?= 2
 
 test:
