@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxfoot.analysis import events, human, signals, stability, strain
+from mjxfoot.analysis import events, human, signals, stability, strain, tracking
 from mjxfoot.analysis.record import enable_energy
 
 
@@ -142,6 +142,49 @@ def test_zmp_from_dynamics_matches_the_centre_of_pressure(built):
     np.testing.assert_allclose(z[loaded][5:], cop[5:], atol=5e-3)
 
 
+def test_tracking_error_splits_into_a_known_offset_shape_and_spread():
+    """Errors built from a constant, a cycle repeated every stride and white noise: the split
+    finds each, and its three parts add up to the RMSE exactly."""
+    rng = np.random.default_rng(0)
+    offset, amplitude, noise = np.array([2.0, -1.0]), np.array([3.0, 0.0]), np.array([0.5, 1.5])
+    errors, phases = [], []
+    for t0 in (0.0, 0.37, 1.9):  # episodes start at different phases
+        p = np.mod(t0 / 1.14 + np.arange(3000) * 0.004 / 1.14, 1.0)
+        cycle = amplitude * np.sin(2 * np.pi * p)[:, None]
+        errors.append(offset + cycle + noise * rng.standard_normal((len(p), 2)))
+        phases.append(p)
+    got = tracking.error_structure(errors, phases, ["a", "b"])
+    for j, name in enumerate("ab"):
+        g = got[name]
+        assert g["rmse"] ** 2 == pytest.approx(g["offset"] ** 2 + g["shape"] ** 2
+                                               + g["spread"] ** 2, rel=1e-9)
+        assert g["offset"] == pytest.approx(offset[j], abs=0.05)
+        # each bin's mean keeps noise / sqrt(samples per bin) of the noise (tracking.py)
+        leak = noise[j] ** 2 * tracking.PHASE_BINS / 9000
+        assert g["shape"] == pytest.approx(np.sqrt(amplitude[j] ** 2 / 2 + leak), abs=0.03)
+        assert g["spread"] == pytest.approx(noise[j], rel=0.03)
+    a = got["all"]
+    assert a["rmse"] ** 2 == pytest.approx(a["offset"] ** 2 + a["shape"] ** 2 + a["spread"] ** 2)
+    assert got["samples"] == 9000
+    with pytest.raises(ValueError, match="do not match 3 joints"):
+        tracking.error_structure(errors, phases, ["a", "b", "c"])
+    with pytest.raises(ValueError, match="every episode is empty"):
+        tracking.error_structure([np.zeros((0, 2))], [np.zeros(0)], ["a", "b"])
+
+
+def test_tracking_timing_finds_a_gait_running_ahead_of_the_clip():
+    def reference(t):
+        return np.stack([30 * np.sin(2 * np.pi * t / 1.14), 10 * np.cos(2 * np.pi * t / 1.14)],
+                        axis=1)
+
+    times = [np.arange(500) * 0.004 + t0 for t0 in (0.0, 0.5)]
+    qs = [reference(t + 0.05) for t in times]  # the policy is 50 ms ahead of the clip
+    got = tracking.timing(qs, times, reference, tracking.SHIFTS_S)
+    assert got["best_shift_s"] == pytest.approx(0.05)
+    assert got["rmse_at_best"] < 1e-9 < got["rmse_unshifted"]
+    assert len(got["rmse_by_shift"]) == len(tracking.SHIFTS_S)
+
+
 def test_report_says_above_or_below_rigid():
     from mjxfoot.analysis.report import _cv_drop
 
@@ -185,7 +228,7 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert "Policy: rigid: `reference`, flex: `reference`;" in text
     assert "Against human force plates" in text
     for name in ("grf_heatmap_rigid.png", "contact_map_flex.png", "strain_flex.png",
-                 "joints.png", "kinetic.png", "zmp_margin.png", "human_grf.png"):
+                 "joints.png", "tracking.png", "kinetic.png", "zmp_margin.png", "human_grf.png"):
         assert (out / name).stat().st_size > 10_000, name
         assert f"]({name})" in text
     saved = json.loads((out / "metrics.json").read_text())
@@ -198,6 +241,12 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
         "rigid"]
     assert -1.0 < saved["human"]["flex"]["stance_correlation"] <= 1.0
+    # Playback follows the clip: no error to split, no time shift that helps.
+    track = saved["rigid"]["tracking"]
+    assert track["all"]["rmse"] < 1.0 and abs(track["timing"]["best_shift_s"]) <= 0.01
+    assert set(track["joints"]) == {"hip_flexion_r", "knee_angle_r", "ankle_angle_r",
+                                    "hip_flexion_l", "knee_angle_l", "ankle_angle_l"}
+    assert "## Joint-angle tracking against the reference" in text and "| all six |" in text
 
 
 def test_analyze_refuses_mjx_for_flex_native():

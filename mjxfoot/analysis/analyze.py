@@ -111,6 +111,9 @@ def _figures(out: Path, all_curves: dict, elements_by: dict) -> dict:
         figs[title] = plots.overlay(all_curves, key, ylabel, title, out / f"{key}.png")
     figs["ZMP margin"] = plots.zmp_trace(all_curves, out / "zmp_margin.png")
     figs["joint angles vs reference"] = plots.joints(all_curves, out / "joints.png")
+    if any("tracking_q" in curves for curves in all_curves.values()):
+        figs["joint angles over the reference phase"] = plots.tracking(all_curves,
+                                                                       out / "tracking.png")
     return figs
 
 

@@ -13,7 +13,7 @@ from scipy.signal import find_peaks
 
 from mjxfoot import constants as c
 from mjxfoot.analysis import events as ev
-from mjxfoot.analysis import signals, stability
+from mjxfoot.analysis import signals, stability, tracking
 from mjxfoot.analysis.contact import ENGAGED_N, REGION_EDGES, ContactElements
 from mjxfoot.analysis.record import Episode
 from mjxfoot.envs.reference import lookup_many
@@ -117,6 +117,10 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
     curves = {k: np.array(v) for k, v in cur.items() if v}
     metrics = _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mass)
     metrics.update(_strain_metrics(curves, elements, toe_off_pct))
+    track, track_curves = tracking.analyze(env, episodes)
+    if track:
+        metrics["tracking"] = track
+    curves.update(track_curves)
     curves["rest_xy"] = elements.rest_xy[side_of == 0]
     curves["zmp_example"] = z if episodes else np.zeros((0, 2))
     return metrics, curves

@@ -120,6 +120,29 @@ def joints(all_curves: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def tracking(all_curves: dict, path: Path) -> Path:
+    """Each variant's phase-averaged hip, knee and ankle angle (rows: right, left) against the
+    reference's, over the reference phase the reward compares them at: where the gap is
+    widest is where the tracking error sits."""
+    names = [f"{j}_{s}" for s in c.SIDES for j in c.GAIT_JOINTS]
+    fig, axes = plt.subplots(2, len(c.GAIT_JOINTS), figsize=(12, 5.6), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes.ravel(), names, strict=True)):
+        ref_drawn = False
+        for variant, curves in all_curves.items():
+            if "tracking_q" not in curves:
+                continue
+            x = 100 * (np.arange(len(curves["tracking_q"])) + 0.5) / len(curves["tracking_q"])
+            ax.plot(x, curves["tracking_q"][:, k], label=variant, color=COLORS.get(variant))
+            if not ref_drawn:
+                ax.plot(x, curves["tracking_ref"][:, k], "k--", label="reference")
+                ref_drawn = True
+        ax.set(title=name, ylabel="angle (deg)")
+    for ax in axes[-1]:
+        ax.set_xlabel("reference phase (%)")
+    _legend(axes[0, 0])
+    return _save(fig, path)
+
+
 def zmp_trace(all_curves: dict, path: Path) -> Path:
     """ZMP stability margin over the gait cycle (> 0: inside the support polygon)."""
     return overlay(all_curves, "margin", "ZMP margin (m)", "ZMP to support-polygon edge", path)

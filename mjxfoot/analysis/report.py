@@ -61,6 +61,34 @@ def _cv_drop(metrics: dict, key: str) -> str | None:
     return f"flex {abs(drop):.1f} % {'below' if drop >= 0 else 'above'} rigid"
 
 
+def _tracking(metrics: dict, variants: list[str]) -> list[str]:
+    """Where the joint-angle error comes from: RMSE^2 = offset^2 + shape^2 + spread^2
+    (analysis/tracking.py), per joint, and what one time shift of the reference would remove."""
+    have = [v for v in variants if "tracking" in metrics[v]]
+    if not have:
+        return []
+    lines = ["", "## Joint-angle tracking against the reference", "",
+             "RMSE (deg) = sqrt(offset^2 + shape^2 + spread^2): offset, the mean error; shape, "
+             "the phase-averaged cycle's error about it (the same every stride); spread, the "
+             "stride-to-stride scatter (docs/analysis.md).", "",
+             "| joint | " + " | ".join(f"{v}: RMSE (offset / shape / spread)" for v in have)
+             + " |", "| --- |" + " --- |" * len(have)]
+    for j in [*metrics[have[0]]["tracking"]["joints"], "all"]:
+        cells = []
+        for v in have:
+            t = metrics[v]["tracking"][j]
+            cells.append(f"{t['rmse']:.2f} ({t['offset']:+.2f} / {t['shape']:.2f} / "
+                         f"{t['spread']:.2f})")
+        lines.append(f"| {'all six' if j == 'all' else j} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for v in have:
+        t = metrics[v]["tracking"]["timing"]
+        lines.append(f"- {v}: the best constant shift of the reference, {t['best_shift_s']:+.2f} s,"
+                     f" takes the RMSE from {t['rmse_unshifted']:.2f} to {t['rmse_at_best']:.2f} "
+                     "deg.")
+    return lines
+
+
 def markdown(metrics: dict, figures: dict, info: dict) -> str:
     variants = [v for v in metrics if v != "human"]
     policy = info["policy"]
@@ -96,6 +124,7 @@ def markdown(metrics: dict, figures: dict, info: dict) -> str:
         if strain:
             lines.append(f"- {v}: edge strain " + ", ".join(f"{k[7:]} {x:+.4f}"
                                                             for k, x in strain.items()))
+    lines += _tracking(metrics, variants)
     if "human" in metrics:
         lines += ["", "## Against human force plates", "",
                   "| quantity | " + " | ".join(variants) + " |",
