@@ -182,6 +182,13 @@ def test_tracking_timing_finds_a_gait_running_ahead_of_the_clip():
     got = tracking.timing(qs, times, reference, tracking.SHIFTS_S)
     assert got["best_shift_s"] == pytest.approx(0.05)
     assert got["rmse_at_best"] < 1e-9 < got["rmse_unshifted"]
+    # one joint 50 ms ahead, the other 80 ms late: each alone finds its own shift
+    qs = [np.stack([reference(t + 0.05)[:, 0], reference(t - 0.08)[:, 1]], axis=1)
+          for t in times]
+    got = tracking.timing(qs, times, reference, tracking.SHIFTS_S, ["a", "b"])
+    assert got["by_joint"]["a"]["best_shift_s"] == pytest.approx(0.05)
+    assert got["by_joint"]["b"]["best_shift_s"] == pytest.approx(-0.08)
+    assert got["by_joint"]["b"]["rmse_at_best"] < 1e-9 < got["rmse_at_best"]
     assert len(got["rmse_by_shift"]) == len(tracking.SHIFTS_S)
 
 

@@ -85,7 +85,9 @@ def _tracking(metrics: dict, variants: list[str]) -> list[str]:
         t = metrics[v]["tracking"]["timing"]
         lines.append(f"- {v}: the best constant shift of the reference, {t['best_shift_s']:+.2f} s,"
                      f" takes the RMSE from {t['rmse_unshifted']:.2f} to {t['rmse_at_best']:.2f} "
-                     "deg.")
+                     "deg; each joint alone: " + ", ".join(
+                         f"{n} {b['best_shift_s']:+.2f} s ({b['rmse_at_best']:.2f})"
+                         for n, b in t.get("by_joint", {}).items()) + ".")
     return lines
 
 

@@ -80,18 +80,27 @@ def error_structure(errors: list[np.ndarray], phases: list[np.ndarray], names: l
 
 
 def timing(qs: list[np.ndarray], times: list[np.ndarray],
-           reference: Callable[[np.ndarray], np.ndarray], shifts: np.ndarray) -> dict:
+           reference: Callable[[np.ndarray], np.ndarray], shifts: np.ndarray,
+           names: list[str] | None = None) -> dict:
     """The pooled RMSE of q(t) against the reference at t + shift, for each shift (s): the
-    shift that minimizes it (positive: the policy is ahead of the clip) and how much it removes.
+    shift that minimizes it (positive: the policy is ahead of the clip) and how much it removes;
+    with `names`, the same for each joint alone (a knee late at toe-off beside a hip on time).
     `qs`: per episode [T, J]; `times`: per episode [T], reference time; `reference(t)`: [T, J]."""
     q = np.concatenate([np.asarray(x, float) for x in qs])
     t = np.concatenate([np.asarray(x, float) for x in times])
-    rmse = np.array([np.sqrt(np.mean((q - reference(t + s)) ** 2)) for s in shifts])
+    ms = np.array([np.mean((q - reference(t + s)) ** 2, axis=0) for s in shifts])  # [S, J]
+    rmse = np.sqrt(ms.mean(axis=1))
     k = int(np.argmin(rmse))
     at_zero = float(np.sqrt(np.mean((q - reference(t)) ** 2)))
-    return {"best_shift_s": float(shifts[k]), "rmse_at_best": float(rmse[k]),
-            "rmse_unshifted": at_zero, "shifts_s": [float(s) for s in shifts],
-            "rmse_by_shift": [float(r) for r in rmse]}
+    out = {"best_shift_s": float(shifts[k]), "rmse_at_best": float(rmse[k]),
+           "rmse_unshifted": at_zero, "shifts_s": [float(s) for s in shifts],
+           "rmse_by_shift": [float(r) for r in rmse]}
+    if names is not None:
+        best = np.argmin(ms, axis=0)
+        out["by_joint"] = {n: {"best_shift_s": float(shifts[best[j]]),
+                               "rmse_at_best": float(np.sqrt(ms[best[j], j]))}
+                           for j, n in enumerate(names)}
+    return out
 
 
 def analyze(env, episodes, shifts: np.ndarray = SHIFTS_S, bins: int = PHASE_BINS) -> tuple:
@@ -114,7 +123,7 @@ def analyze(env, episodes, shifts: np.ndarray = SHIFTS_S, bins: int = PHASE_BINS
     errors = [q - r for q, r in zip(qs, refs, strict=True)]
     metrics = {"joints": names, "phase_bins": bins,
                **error_structure(errors, phases, names, bins),
-               "timing": timing(qs, times, reference, shifts)}
+               "timing": timing(qs, times, reference, shifts, names)}
     p = np.concatenate(phases)
     curves = {f"tracking_{k}": phase_average(np.concatenate(v), p, bins)[0]
               for k, v in (("q", qs), ("ref", refs), ("error", errors))}
