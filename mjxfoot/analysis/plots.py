@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -19,8 +20,11 @@ COLORS = {"rigid": "tab:blue", "flex": "tab:orange", "flex-native": "tab:green"}
 def _band(ax, curves, label=None, color=None):
     """Mean +- standard error over cycles (axis 0)."""
     curves = np.asarray(curves, float)
-    mean = np.nanmean(curves, axis=0)
-    se = np.nanstd(curves, axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1 else 0 * mean
+    with warnings.catch_warnings():  # a point NaN in every cycle (no support polygon) is a gap
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(curves, axis=0)
+        se = (np.nanstd(curves, axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1
+              else 0 * mean)
     ax.plot(PCT, mean, label=label, color=color)
     ax.fill_between(PCT, mean - se, mean + se, alpha=0.3, color=color)
 
