@@ -72,6 +72,25 @@ def test_reset_is_the_reference_and_scores_max_tracking(env, fns):
     assert float(jnp.abs(state.data.act).max()) == 0.0  # a fresh state: no activation
 
 
+def test_joint_pos_weights_scale_each_joints_squared_error(env, fns, model_dir):
+    """r_q = exp(-k sum_j w_j e_j^2): a hip error counts 3 times with `hip_flexion=3` (both
+    legs), a knee error once; a name that is not a tracked joint is refused with the list."""
+    weighted = ImitationEnv(EnvConfig.tiny(impl="c", joint_pos_weights=("hip_flexion=3",)),
+                            model_dir=model_dir)
+    state = fns["reset"](jax.random.PRNGKey(3))
+    k = env.config.joint_pos_scale
+    for joint, w in (("hip_flexion_l", 3.0), ("knee_angle_r", 1.0)):
+        col = env.skel_q[env.skeletal_names.index(joint)]
+        data = state.data.replace(qpos=state.data.qpos.at[col].add(0.1))
+        plain = env._terms(data, state.info)[0]["joint_pos"]
+        got = weighted._terms(data, state.info)[0]["joint_pos"]
+        assert float(plain) == pytest.approx(np.exp(-k * 0.01), rel=1e-3)
+        assert float(got) == pytest.approx(np.exp(-k * w * 0.01), rel=1e-3), joint
+    for bad in (("hip=2",), ("knee_angle_r=-1",), ("knee_angle_r",)):
+        with pytest.raises(MjxfootError, match="hip_flexion_r, hip_adduction_r"):
+            ImitationEnv(EnvConfig.tiny(impl="c", joint_pos_weights=bad), model_dir=model_dir)
+
+
 def test_batched_worlds_match_one_world_and_any_thread_count(env, fns, monkeypatch):
     states = fns["batch_reset"](jax.random.PRNGKey(5))
     actions = jax.random.uniform(jax.random.PRNGKey(6), (WORLDS, env.action_size), minval=-1)

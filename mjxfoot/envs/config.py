@@ -41,7 +41,12 @@ class EnvConfig:
     """Forward-velocity target, m/s."""
     weights: RewardWeights = RewardWeights()
     joint_pos_scale: float = 2.0
-    """k in r_q = exp(-k sum_j (q_j - q*_j)^2), rad^-2."""
+    """k in r_q = exp(-k sum_j w_j (q_j - q*_j)^2), rad^-2."""
+    joint_pos_weights: tuple[str, ...] = ()
+    """w_j of r_q as `NAME=W` entries (`--set env.joint_pos_weights=hip_flexion=2,knee_angle=2`);
+    NAME is a tracked joint, or one without its side suffix for both legs; every other tracked
+    joint keeps w = 1 (the paper's equal weights). For a gait whose error sits in a few joints
+    (docs/results.md, "Where the joint-angle error comes from")."""
     joint_vel_scale: float = 0.1
     """k in r_qdot = exp(-k sum_j (qd_j - qd*_j)^2), (rad/s)^-2."""
     forward_vel_scale: float = 4.0

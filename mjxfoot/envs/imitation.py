@@ -17,6 +17,7 @@ import numpy as np
 from flax import struct
 
 from mjxfoot import constants as c
+from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import rewards
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.envs.reference import from_clip, ground, lookup, phase
@@ -83,6 +84,8 @@ class ImitationEnv:
                    if m.eq_type[i] == 2 and m.eq_obj2id[i] >= 0}
         self.tracked = jnp.asarray([i for i, n in enumerate(self.skeletal_names)
                                     if n not in coupled and n not in c.ROOT_TRANSLATIONS])
+        self.joint_pos_w = joint_weights(config.joint_pos_weights,
+                                         [self.skeletal_names[i] for i in np.asarray(self.tracked)])
         self.forward = self.skeletal_names.index(c.FORWARD_JOINT)
         self.not_forward = jnp.asarray([i for i in range(len(self.skeletal_names))
                                         if i != self.forward])
@@ -187,7 +190,7 @@ class ImitationEnv:
         fallen = any_fall(causes)
         terms = {
             "joint_pos": rewards.joint_pos(q[self.tracked], q_ref[self.tracked],
-                                           cfg.joint_pos_scale),
+                                           cfg.joint_pos_scale, self.joint_pos_w),
             "joint_vel": rewards.joint_vel(v[self.tracked], v_ref[self.tracked],
                                            cfg.joint_vel_scale),
             "activation": rewards.activation(data.act),
@@ -238,3 +241,25 @@ class ImitationEnv:
             parts += [q_ref - q, v_ref]
         parts.append(phase(self.ref, t))
         return jnp.concatenate(parts)
+
+
+def joint_weights(entries: tuple[str, ...], tracked: list[str]) -> jnp.ndarray | None:
+    """`EnvConfig.joint_pos_weights` as one weight per tracked joint, or None (all 1: the
+    reward's program is then the paper's, unchanged)."""
+    if not entries:
+        return None
+    w = np.ones(len(tracked), np.float32)
+    for entry in entries:
+        name, _, value = str(entry).partition("=")
+        hits = [i for i, n in enumerate(tracked)
+                if n == name or (n[-2:] in ("_r", "_l") and n[:-2] == name)]
+        try:
+            weight = float(value)
+        except ValueError:
+            weight = -1.0
+        if not hits or not weight >= 0:
+            raise ConfigError(
+                f"env.joint_pos_weights entry {entry!r}: expected NAME=W with W >= 0 and NAME a "
+                f"tracked joint, with or without its side suffix: {', '.join(tracked)}")
+        w[hits] = weight
+    return jnp.asarray(w)

@@ -1,6 +1,7 @@
 """Reward terms: pure, unscaled functions. The weights live in `EnvConfig.weights`.
 
-- joint_pos   r_q    = exp(-k_q * sum_j (q_j - q*_j)^2) over the tracked joints
+- joint_pos   r_q    = exp(-k_q * sum_j w_j (q_j - q*_j)^2) over the tracked joints (w_j = 1
+  unless `EnvConfig.joint_pos_weights` says otherwise)
 - joint_vel   r_qdot = exp(-k_v * sum_j (qd_j - qd*_j)^2) over the tracked joints
 - activation  r_act  = -mean_m a_m^2 over the 100 muscles (a penalty: <= 0)
 - forward_vel r_vel  = exp(-k_f * (v_com,x - v_target)^2)
@@ -15,8 +16,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 
-def joint_pos(q, q_ref, k):
-    return jnp.exp(-k * jnp.sum((q - q_ref) ** 2))
+def joint_pos(q, q_ref, k, w=None):
+    e2 = (q - q_ref) ** 2
+    return jnp.exp(-k * jnp.sum(e2 if w is None else w * e2))
 
 
 def joint_vel(qd, qd_ref, k):
