@@ -251,8 +251,8 @@ def test_report_builds_from_a_short_rollout(reference_report):
     # Playback follows the clip: no error to split, no time shift that helps.
     track = saved["rigid"]["tracking"]
     assert track["all"]["rmse"] < 1.0 and abs(track["timing"]["best_shift_s"]) <= 0.01
-    assert set(track["joints"]) == {"hip_flexion_r", "knee_angle_r", "ankle_angle_r",
-                                    "hip_flexion_l", "knee_angle_l", "ankle_angle_l"}
+    assert track["joints"] == ["hip_flexion_r", "knee_angle_r", "ankle_angle_r",
+                               "hip_flexion_l", "knee_angle_l", "ankle_angle_l"]
     assert "## Joint-angle tracking against the reference" in text and "| all six |" in text
 
 

@@ -128,9 +128,8 @@ def tracking(all_curves: dict, path: Path) -> Path:
     """Each variant's phase-averaged hip, knee and ankle angle (rows: right, left) against the
     reference's, over the reference phase the reward compares them at: where the gap is
     widest is where the tracking error sits."""
-    names = [f"{j}_{s}" for s in c.SIDES for j in c.GAIT_JOINTS]
     fig, axes = plt.subplots(2, len(c.GAIT_JOINTS), figsize=(12, 5.6), sharex=True)
-    for k, (ax, name) in enumerate(zip(axes.ravel(), names, strict=True)):
+    for k, (ax, name) in enumerate(zip(axes.ravel(), c.TARGET_JOINTS, strict=True)):
         ref_drawn = False
         for variant, curves in all_curves.items():
             if "tracking_q" not in curves:

@@ -41,8 +41,7 @@ SHIFTS_S = np.round(np.arange(-0.2, 0.2001, 0.01), 3)
 def joints(skeletal_names: list[str]) -> tuple[list[str], list[int]]:
     """The six joints issue 7's RMSE is over (hip flexion, knee, ankle, both sides): names and
     their columns among the skeletal joints."""
-    names = [f"{j}_{s}" for s in c.SIDES for j in c.GAIT_JOINTS]
-    return names, [skeletal_names.index(n) for n in names]
+    return list(c.TARGET_JOINTS), [skeletal_names.index(n) for n in c.TARGET_JOINTS]
 
 
 def phase_average(values: np.ndarray, phases: np.ndarray, bins: int = PHASE_BINS) -> tuple:
