@@ -192,6 +192,18 @@ def test_tracking_timing_finds_a_gait_running_ahead_of_the_clip():
     assert len(got["rmse_by_shift"]) == len(tracking.SHIFTS_S)
 
 
+def test_reward_view_shares_the_weighted_squared_error():
+    # two samples; joint "toe" 0.3 rad off throughout, "hip" 0.1 then 0.0
+    errors = [np.array([[0.3, 0.1], [0.3, 0.0]])]
+    got = tracking.reward_view(errors, ["toe", "hip"], k=2.0)
+    assert got["joints"]["toe"]["share"] == pytest.approx(0.09 / (0.09 + 0.005))
+    assert got["joints"]["hip"]["rmse_deg"] == pytest.approx(np.rad2deg(np.sqrt(0.005)))
+    assert got["r_q_mean"] == pytest.approx(np.mean(np.exp(-2.0 * np.array([0.10, 0.09]))))
+    unweighted_toe = tracking.reward_view(errors, ["toe", "hip"], k=2.0, weights=[0.0, 1.0])
+    assert unweighted_toe["joints"]["toe"]["share"] == 0.0
+    assert unweighted_toe["r_q_mean"] == pytest.approx(np.mean(np.exp(-2.0 * np.array([0.01, 0]))))
+
+
 def test_report_says_above_or_below_rigid():
     from mjxfoot.analysis.report import _cv_drop
 
@@ -254,6 +266,9 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert track["joints"] == ["hip_flexion_r", "knee_angle_r", "ankle_angle_r",
                                "hip_flexion_l", "knee_angle_l", "ankle_angle_l"]
     assert "## Joint-angle tracking against the reference" in text and "| all six |" in text
+    # playback holds every tracked joint on the clip (the toes too): the reward pays nearly 1
+    assert track["reward"]["r_q_mean"] > 0.9 and len(track["reward"]["joints"]) == 17
+    assert "the tracking reward r_q (k = 2) pays" in text
 
 
 def test_analyze_refuses_mjx_for_flex_native():

@@ -88,6 +88,16 @@ def _tracking(metrics: dict, variants: list[str]) -> list[str]:
                      "deg; each joint alone: " + ", ".join(
                          f"{n} {b['best_shift_s']:+.2f} s ({b['rmse_at_best']:.2f})"
                          for n, b in t.get("by_joint", {}).items()) + ".")
+    for v in have:
+        r = metrics[v]["tracking"].get("reward")
+        if r:
+            top = sorted(r["joints"].items(), key=lambda x: -x[1]["share"])[:3]
+            six = sum(r["joints"][j]["share"] for j in metrics[v]["tracking"]["joints"])
+            lines.append(f"- {v}: the tracking reward r_q (k = {r['k']:g}) pays "
+                         f"{r['r_q_mean']:.2f} on average; most of its squared error is "
+                         + ", ".join(f"{n} {100 * x['share']:.0f} % ({x['rmse_deg']:.1f} deg)"
+                                     for n, x in top)
+                         + f"; the six above hold {100 * six:.0f} %.")
     return lines
 
 

@@ -102,12 +102,28 @@ def timing(qs: list[np.ndarray], times: list[np.ndarray],
     return out
 
 
+def reward_view(errors: list[np.ndarray], names: list[str], k: float, weights=None) -> dict:
+    """What the tracking reward r_q = exp(-k sum_j w_j e_j^2) sees of these errors (rad; per
+    episode [T, J] over its tracked joints): its mean, and each joint's RMSE (deg), weight and
+    share of the weighted sum (a joint the policy cannot match, the clip's fixed toes, can hold
+    most of it, and r_q scales every joint's gradient)."""
+    e2 = np.concatenate([np.asarray(x, float) for x in errors]) ** 2
+    w = np.ones(e2.shape[1]) if weights is None else np.asarray(weights, float)
+    total = e2 @ w
+    share = e2.mean(axis=0) * w / max(float(total.mean()), 1e-12)
+    rmse = np.rad2deg(np.sqrt(e2.mean(axis=0)))
+    return {"k": float(k), "r_q_mean": float(np.mean(np.exp(-k * total))),
+            "joints": {n: {"rmse_deg": float(rmse[j]), "weight": float(w[j]),
+                           "share": float(share[j])} for j, n in enumerate(names)}}
+
+
 def analyze(env, episodes, shifts: np.ndarray = SHIFTS_S, bins: int = PHASE_BINS) -> tuple:
     """(metrics, curves) of the six joints' tracking (deg): the error's split, the timing
-    scan, and the phase-averaged cycles of policy, reference and error ([bins, 6] each) that
-    show where in the gait cycle the error sits. Empty episodes (a fall at the reset) are left
-    out; with none left, ({}, {})."""
+    scan, the reward's view of all tracked joints, and the phase-averaged cycles of policy,
+    reference and error ([bins, 6] each) that show where in the gait cycle the error sits.
+    Empty episodes (a fall at the reset) are left out; with none left, ({}, {})."""
     names, idx = joints(env.skeletal_names)
+    tracked = np.asarray(env.tracked)
     eps = [e for e in episodes if e.length]
     if not eps:
         return {}, {}
@@ -117,12 +133,18 @@ def analyze(env, episodes, shifts: np.ndarray = SHIFTS_S, bins: int = PHASE_BINS
     def reference(t):
         return np.rad2deg(lookup_many(env.ref, t)[0][:, idx])
 
+    full = [lookup_many(env.ref, t)[0] for t in times]
     qs = [np.rad2deg(e["q"][:, idx]) for e in eps]
-    refs = [reference(t) for t in times]
+    refs = [np.rad2deg(r[:, idx]) for r in full]
     errors = [q - r for q, r in zip(qs, refs, strict=True)]
+    w = None if env.joint_pos_w is None else np.asarray(env.joint_pos_w)
     metrics = {"joints": names, "phase_bins": bins,
                **error_structure(errors, phases, names, bins),
-               "timing": timing(qs, times, reference, shifts, names)}
+               "timing": timing(qs, times, reference, shifts, names),
+               "reward": reward_view([(e["q"] - r)[:, tracked] for e, r in zip(eps, full,
+                                                                                strict=True)],
+                                     [env.skeletal_names[i] for i in tracked],
+                                     env.config.joint_pos_scale, w)}
     p = np.concatenate(phases)
     curves = {f"tracking_{k}": phase_average(np.concatenate(v), p, bins)[0]
               for k, v in (("q", qs), ("ref", refs), ("error", errors))}
