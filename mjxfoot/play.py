@@ -17,7 +17,7 @@ import numpy as np
 
 from mjxfoot.envs.imitation import ImitationEnv, any_fall, excitation
 from mjxfoot.envs.reference import lookup
-from mjxfoot.rl.evaluate import CAUSES, policy_env, survival_interval, tracked_joint_names
+from mjxfoot.rl.evaluate import CAUSES, policy_env, survival_interval
 
 
 @dataclasses.dataclass
@@ -56,7 +56,7 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
     m, d = env.built.model, mujoco.MjData(env.built.model)
     steps = steps or env.config.episode_steps
     rng = np.random.default_rng(seed)
-    names = tracked_joint_names(env)
+    names = env.tracked_names
     rows, t_start = [], time.perf_counter()
     for _ in range(episodes):
         rows.append(_episode(env, act, m, d, float(rng.uniform(0, env.ref.period)), steps))

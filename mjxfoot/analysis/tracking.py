@@ -143,7 +143,7 @@ def analyze(env, episodes, shifts: np.ndarray = SHIFTS_S, bins: int = PHASE_BINS
                "timing": timing(qs, times, reference, shifts, names),
                "reward": reward_view([(e["q"] - r)[:, tracked] for e, r in zip(eps, full,
                                                                                 strict=True)],
-                                     [env.skeletal_names[i] for i in tracked],
+                                     env.tracked_names,
                                      env.config.joint_pos_scale, w)}
     p = np.concatenate(phases)
     curves = {f"tracking_{k}": phase_average(np.concatenate(v), p, bins)[0]

@@ -84,8 +84,8 @@ class ImitationEnv:
                    if m.eq_type[i] == 2 and m.eq_obj2id[i] >= 0}
         self.tracked = jnp.asarray([i for i, n in enumerate(self.skeletal_names)
                                     if n not in coupled and n not in c.ROOT_TRANSLATIONS])
-        self.joint_pos_w = joint_weights(config.joint_pos_weights,
-                                         [self.skeletal_names[i] for i in np.asarray(self.tracked)])
+        self.tracked_names = [self.skeletal_names[i] for i in np.asarray(self.tracked)]
+        self.joint_pos_w = joint_weights(config.joint_pos_weights, self.tracked_names)
         self.forward = self.skeletal_names.index(c.FORWARD_JOINT)
         self.not_forward = jnp.asarray([i for i in range(len(self.skeletal_names))
                                         if i != self.forward])

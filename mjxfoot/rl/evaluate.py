@@ -104,10 +104,6 @@ def survival_interval(survived: int, worlds: int) -> list[float]:
     return [float(ci.low), float(ci.high)]
 
 
-def tracked_joint_names(env) -> list[str]:
-    return [env.skeletal_names[i] for i in list(env.tracked)]
-
-
 def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
                     steps: int | None = None, seed: int = 0, model_dir=None,
                     action: str | None = None, impl: str | None = None,
@@ -130,7 +126,7 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     t = time.perf_counter()
     metrics, per_joint = jax.device_get(compiled(None, jax.random.PRNGKey(seed)))
     survived = int(round((1.0 - float(metrics["eval/fall_rate"])) * worlds))
-    names = tracked_joint_names(env)
+    names = env.tracked_names
     own, *score = [dict(zip(names, map(float, row), strict=True)) for row in per_joint]
     extra = {} if score_ref is None else {"score_clip": str(score_clip),
                                           "score_joint_rmse_deg_per_joint": score[0]}
