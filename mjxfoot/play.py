@@ -17,7 +17,7 @@ import numpy as np
 
 from mjxfoot.envs.imitation import ImitationEnv, any_fall, excitation
 from mjxfoot.envs.reference import lookup
-from mjxfoot.rl.evaluate import CAUSES, policy_env, survival_interval
+from mjxfoot.rl.evaluate import CAUSES, policy_env, survival_interval, target_rmse
 
 
 @dataclasses.dataclass
@@ -72,6 +72,7 @@ def play(policy, variant: str = "flex-native", episodes: int = 4, steps: int | N
             **fall_cause_rates([r["causes"] for r in rows]),
             "eval/forward_speed": float(np.sum([r["speed"] for r in rows]) / max(length.sum(), 1)),
             "eval/joint_rmse_deg": float(per_joint.mean()),
+            "eval/target_rmse_deg": float(target_rmse(names, per_joint)),
             "joint_rmse_deg_per_joint": dict(zip(names, map(float, per_joint), strict=True)),
             "perf/run_s": time.perf_counter() - t_start}
 

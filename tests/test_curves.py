@@ -71,3 +71,22 @@ def test_missing_or_broken_metrics_are_named(tmp_path):
     (tmp_path / "metrics.jsonl").write_text("{not json\n")
     with pytest.raises(MjxfootError, match="not JSON"):
         load_run(tmp_path)
+
+
+def test_target_rmse_pools_hip_knee_and_ankle_alone():
+    from mjxfoot import constants as c
+    from mjxfoot.rl.evaluate import target_rmse
+
+    names = ["mtp_angle_r", *reversed(c.TARGET_JOINTS), "pelvis_tilt"]
+    rmse = np.array([30.0, *range(1, 7), 50.0])  # the MTP and pelvis errors must not count
+    assert target_rmse(names, rmse) == pytest.approx(np.sqrt(np.mean(np.arange(1, 7) ** 2)))
+
+
+def test_runs_logged_before_the_target_rmse_draw_the_17_joint_one(tmp_path, monkeypatch):
+    import mjxfoot.rl.curves as curves
+
+    titles = []
+    monkeypatch.setattr("matplotlib.axes.Axes.set",
+                        lambda ax, **kw: titles.append(kw.get("title")), raising=True)
+    curves.plot_curves({"old": load_run(_run(tmp_path, "old", 41))}, tmp_path / "c.png")
+    assert curves.FALLBACK["eval/target_rmse_deg"][1] in titles

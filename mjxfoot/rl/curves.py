@@ -20,12 +20,17 @@ PANELS = ((("train/reward_per_step", "reward per control step (train)"),
            ("reward/joint_pos", "reward/joint_pos (train)"),
            ("reward/forward_vel", "reward/forward_vel (train)")),
           (("eval/episode_length", "evaluation episode length (steps)"),
-           ("eval/joint_rmse_deg", "joint-angle RMSE (deg, eval)"),
+           ("eval/target_rmse_deg", "hip/knee/ankle RMSE (deg, eval)"),
            ("eval/forward_speed", "forward speed (m/s, eval)"),
            ("eval/fall_rate", "fall rate (eval)")))
-TARGETS = {"eval/joint_rmse_deg": 5.0, "eval/forward_speed": 1.25}  # issue 7's walking targets
+FALLBACK = {"eval/target_rmse_deg": ("eval/joint_rmse_deg",
+                                     "joint-angle RMSE, 17 joints (deg, eval)")}
+"""A panel's metric for runs logged before it existed (eval/target_rmse_deg: 2026-12-20); no
+target line then, as issue 7's 5 deg is over hip, knee and ankle alone."""
+TARGETS = {"eval/target_rmse_deg": 5.0, "eval/forward_speed": 1.25}  # issue 7's walking targets
 LAST = ("env_steps", "perf/train_s", "eval/fall_rate", "eval/episode_length",
-        "eval/joint_rmse_deg", "eval/forward_speed", "eval/episode_return")
+        "eval/target_rmse_deg", "eval/joint_rmse_deg", "eval/forward_speed",
+        "eval/episode_return")
 
 
 def load_run(run: str | os.PathLike) -> list[dict]:
@@ -120,6 +125,8 @@ def plot_curves(runs: dict[str, list[dict]], path: str | os.PathLike,
     cols = len(PANELS[0])
     fig, axes = plt.subplots(len(PANELS), cols, figsize=(4.2 * cols, 3.2 * len(PANELS)))
     for ax, (metric, title) in zip(axes.flat, [p for row in PANELS for p in row], strict=True):
+        if metric in FALLBACK and not any(len(series(r, metric)[0]) for r in runs.values()):
+            metric, title = FALLBACK[metric]
         drawn = 0
         for i, (label, rows) in enumerate(runs.items()):
             x, y = smoothed(rows, metric, smooth)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from mjxfoot import constants as c
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv, excitation
 from mjxfoot.envs.wrappers import _finite
@@ -78,13 +80,23 @@ def make_evaluator(env, policy_fn, worlds: int, steps: int | None = None, record
                    "eval/fall_rate": 1.0 - jnp.mean(alive.astype(jnp.float32)),
                    **{f"eval/fall_cause/{k}": jnp.mean(v) for k, v in causes.items()},
                    "eval/forward_speed": jnp.sum(speed) / n,
-                   "eval/joint_rmse_deg": jnp.mean(per_joint)}
+                   "eval/joint_rmse_deg": jnp.mean(per_joint),
+                   "eval/target_rmse_deg": target_rmse(env.tracked_names, per_joint)}
         if score:
             metrics["eval/score_joint_rmse_deg"] = jnp.mean(score[0])
         per_joint = jnp.stack([per_joint, *score])
         return (metrics, per_joint, traj) if record else (metrics, per_joint)
 
     return jax.jit(run)
+
+
+def target_rmse(names, rmse):
+    """Issue 7's RMSE: over its joints (hip flexion, knee, ankle: constants.TARGET_JOINTS), not
+    the 17 r_q tracks (the MTP joints, held at 0 by the clip, would weigh in otherwise), pooled
+    as analysis.tracking pools it: the root of their mean square (equal sample counts), not the
+    mean of their roots. `rmse`: per tracked joint, in `names`' order (numpy or jax)."""
+    idx = np.array([list(names).index(n) for n in c.TARGET_JOINTS])
+    return (rmse[idx]**2).mean()**0.5
 
 
 def _kept(keep, new, old):
