@@ -38,6 +38,7 @@ def test_stage1_walks_ten_seconds_in_mujoco_c(stage1, model_dir):
     assert out["eval/fall_rate"] <= 0.25, out  # 16 worlds here: none fell (docs/results.md)
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out  # 1.25 +- 0.15 m/s
     assert out["eval/joint_rmse_deg"] < 13.0, out  # 10.6 measured
+    assert out["eval/target_rmse_deg"] < 11.5, out  # hip, knee, ankle: 9.60 measured
 
 
 STAGE2 = "models/policies/stage2_flex.npz"
@@ -58,6 +59,7 @@ def test_stage2_walks_on_the_deformable_feet(model_dir):
     assert out["eval/fall_rate"] <= 0.25, out
     assert 1.10 <= out["eval/forward_speed"] <= 1.45, out  # 1.379 measured, near the band's edge
     assert out["eval/joint_rmse_deg"] < 11.0, out  # 8.92 measured; the CPU's interim 15.0
+    assert out["eval/target_rmse_deg"] < 9.0, out  # 7.30 measured
 
 
 STAGE1_KQ2 = "models/policies/stage1_rigid_kq2.npz"
@@ -77,3 +79,4 @@ def test_stage1_at_the_papers_tracking_scale_tracks_closer(model_dir):
     assert out["eval/fall_rate"] <= 0.25, out
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
     assert out["eval/joint_rmse_deg"] < 8.5, out  # 6.80 measured; stage 1 10.6
+    assert out["eval/target_rmse_deg"] < 7.5, out  # 6.33 measured; stage 1 9.60
