@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxfoot import constants as c
+from mjxfoot.analysis import tracking
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv, excitation
 from mjxfoot.envs.wrappers import _finite
@@ -95,7 +95,7 @@ def target_rmse(names, rmse):
     the 17 r_q tracks (the MTP joints, held at 0 by the clip, would weigh in otherwise), pooled
     as analysis.tracking pools it: the root of their mean square (equal sample counts), not the
     mean of their roots. `rmse`: per tracked joint, in `names`' order (numpy or jax)."""
-    idx = np.array([list(names).index(n) for n in c.TARGET_JOINTS])
+    idx = np.array(tracking.joints(list(names))[1])
     return (rmse[idx]**2).mean()**0.5
 
 
