@@ -236,7 +236,15 @@ def cmd_retarget(args) -> dict:
         clip = dataclasses.replace(clip, source=f"{clip.source}; {args.note}")
     save_clip(clip, args.clip)
     report.pop("residual_per_frame_mm", None)
+    _warn_scuffs(report, args.clip)
     return {"clip": str(args.clip), "source": clip.source, **report}
+
+
+def _warn_scuffs(report: dict, name) -> None:
+    from mjxfoot.retarget.clearance import scuff_warnings
+
+    for line in scuff_warnings(report["swing_clearance"], str(name)):
+        print(f"warning: {line}", file=sys.stderr)
 
 
 def cmd_train(args) -> dict:
@@ -292,6 +300,7 @@ def cmd_policy_clip(args) -> dict:
               f"{args.seed}, settle {args.settle_s} s)")
     clip, stats = record_policy_clip(policy, args.variant, args.episodes, args.steps, args.seed,
                                      args.settle_s, args.model_dir, source)
+    _warn_scuffs(stats, args.clip)
     return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from mjxfoot import constants as c
 from mjxfoot.model.build import capsule_bottom
 from mjxfoot.retarget import signal as sig
+from mjxfoot.retarget.clearance import clearance
 from mjxfoot.retarget.clip import CLIP_FPS, Clip
 
 
@@ -69,7 +70,8 @@ def postprocess(model: mujoco.MjModel, qpos: np.ndarray, fps: float, proc: Proce
         qvel = sig.velocities(q, CLIP_FPS)
     clip = Clip(q, qvel, tuple(names), CLIP_FPS, source)
     return clip, {**_report(clip, strikes, loop, proc.loop), "ground_shift_m": shift,
-                  "clipped_to_limits_rad": clipped}
+                  "clipped_to_limits_rad": clipped,
+                  "swing_clearance": clearance(model, clip, loop)}
 
 
 def _clip_to_limits(model, q):

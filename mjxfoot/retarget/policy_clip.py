@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjxfoot.errors import MjxfootError
+from mjxfoot.retarget.clearance import clearance
 from mjxfoot.retarget.clip import Clip
 
 
@@ -79,7 +80,7 @@ def clip_from_rollout(traj: dict, env, settle_s: float = 1.0,
              "fall_rate": float(1.0 - alive[-1].mean()), "frames": frames, "period_s": period}
     clip = Clip(qpos=qc, qvel=vc, joint_names=tuple(env.skeletal_names), fps=1.0 / ref.dt,
                 source=source)
-    return clip, stats
+    return clip, {**stats, "swing_clearance": clearance(env.built.model, clip, loop=True)}
 
 
 def _into_range(q, model, names) -> np.ndarray:

@@ -1,0 +1,57 @@
+"""Swing-foot clearance of a clip (`mjxfoot/retarget/clearance.py`)."""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjxfoot.retarget import clearance as cl
+from mjxfoot.retarget.clip import load_clip
+
+CLIPS = Path(__file__).resolve().parents[1] / "models" / "clips"
+
+
+def test_swings_wrap_a_loop_and_drop_flickers_and_cut_runs():
+    fps = 100.0
+    h = np.zeros(100)
+    h[80:] = h[:20] = 0.03  # one 40-frame swing across a loop's seam
+    h[50:55] = 0.01  # a 50 ms flicker of a rolling foot
+    runs = cl.swings(h, fps, loop=True)
+    assert len(runs) == 1 and len(runs[0]) == 40
+    assert list(runs[0][:2]) == [80, 81] and runs[0][-1] == 19  # in time order
+    assert cl.swings(h, fps, loop=False) == []  # an open clip: both halves cut by its ends
+    assert cl.swings(np.zeros(100), fps, loop=True) == []
+
+
+@pytest.fixture(scope="module")
+def rigid(built):
+    return built["rigid"].model
+
+
+def test_clearance_ignores_grounding_and_rises_with_the_swing_leg(rigid):
+    clip = load_clip(CLIPS / "opensim_walk_cycle.npz")
+    base = cl.clearance(rigid, clip, loop=True)
+    up = clip.qpos.copy()
+    up[:, clip.joint_names.index("pelvis_ty")] += 0.05
+    lifted = cl.clearance(rigid, dataclasses.replace(clip, qpos=up), loop=True)
+    assert lifted == base  # a whole-clip height shift does not move a foot against the other
+    swing = cl.swings(cl.foot_heights(rigid, clip)[:, 0], clip.fps, loop=True)[0]
+    bent = clip.qpos.copy()
+    bent[swing, clip.joint_names.index("hip_flexion_r")] += np.radians(10)  # thigh forward
+    more = cl.clearance(rigid, dataclasses.replace(clip, qpos=bent), loop=True)
+    assert more["r"]["mid_swing_min_mm"] > base["r"]["mid_swing_min_mm"] + 10
+    assert more["l"] == base["l"]
+
+
+def test_shipped_clips_swing_clearance(rigid):
+    """The OpenSim cycle's swing feet pass within 1 cm of the floor on this model in mid-swing
+    (docs/retargeting.md, 'Swing clearance'); msgym's and stage 1's own gait clear it."""
+    report = {name: cl.clearance(rigid, load_clip(CLIPS / f"{name}.npz"), loop=True)
+              for name in ("opensim_walk_cycle", "msgym_walk", "rigid_kq2_policy")}
+    assert all(report["opensim_walk_cycle"][s]["mid_swing_min_mm"] < cl.SCUFF_MM for s in "rl")
+    for name in ("msgym_walk", "rigid_kq2_policy"):
+        assert min(report[name][s]["mid_swing_min_mm"] for s in "rl") > 15
+    warnings = cl.scuff_warnings(report["opensim_walk_cycle"], "cycle.npz")
+    assert len(warnings) == 2 and "right swing foot" in warnings[0] and "cycle.npz" in warnings[1]
+    assert cl.scuff_warnings(report["msgym_walk"], "x") == []
