@@ -55,3 +55,20 @@ def test_shipped_clips_swing_clearance(rigid):
     warnings = cl.scuff_warnings(report["opensim_walk_cycle"], "cycle.npz")
     assert len(warnings) == 2 and "right swing foot" in warnings[0] and "cycle.npz" in warnings[1]
     assert cl.scuff_warnings(report["msgym_walk"], "x") == []
+
+
+def test_lift_holds_the_swing_foot_up_with_small_changes(rigid):
+    clip = load_clip(CLIPS / "opensim_walk_cycle.npz")
+    lifted, change = cl.lift(rigid, clip, 15.0, loop=True, edge=0.25)
+    after = cl.clearance(rigid, lifted, loop=True)
+    assert all(after[s]["mid_swing_min_mm"] >= 15.0 - 0.1 for s in "rl")
+    moved = np.flatnonzero(np.abs(change).sum(axis=1))
+    assert 0 < len(moved) < len(clip.qpos) // 2
+    names = list(clip.joint_names)
+    others = [i for i, n in enumerate(names)
+              if not any(n == f"{g}_{s}" for g in ("hip_flexion", "knee_angle", "ankle_angle")
+                         for s in "rl")]
+    np.testing.assert_array_equal(lifted.qpos[:, others], clip.qpos[:, others])
+    assert np.degrees(np.abs(change)).max() < 5.0  # a few degrees at most, where it scrapes
+    same, none = cl.lift(rigid, clip, 0.0, loop=True, edge=0.25)  # already clear of 0 mm
+    assert not none.any() and np.array_equal(same.qpos, clip.qpos)
