@@ -36,7 +36,7 @@ def test_clearance_ignores_grounding_and_rises_with_the_swing_leg(rigid):
     up[:, clip.joint_names.index("pelvis_ty")] += 0.05
     lifted = cl.clearance(rigid, dataclasses.replace(clip, qpos=up), loop=True)
     assert lifted == base  # a whole-clip height shift does not move a foot against the other
-    swing = cl.swings(cl.foot_heights(rigid, clip)[:, 0], clip.fps, loop=True)[0]
+    swing = cl.swings(cl.swing_heights(rigid, clip)[:, 0], clip.fps, loop=True)[0]
     bent = clip.qpos.copy()
     bent[swing, clip.joint_names.index("hip_flexion_r")] += np.radians(10)  # thigh forward
     more = cl.clearance(rigid, dataclasses.replace(clip, qpos=bent), loop=True)

@@ -37,7 +37,7 @@ SCUFF_MM = 10.0
 """A mid-swing minimum below this is flagged: under the low end of healthy toe clearance."""
 
 
-def foot_heights(model: mujoco.MjModel, clip: Clip) -> np.ndarray:
+def swing_heights(model: mujoco.MjModel, clip: Clip) -> np.ndarray:
     """[T, 2] height (m) of the right and left foot's lowest capsule point above the lower
     foot's, each frame; the clip's joints are set by name on the model's `init` pose."""
     data = mujoco.MjData(model)
@@ -77,7 +77,7 @@ def clearance(model: mujoco.MjModel, clip: Clip, loop: bool) -> dict:
     """Per side ('r', 'l'): swings found; the share of frames in swing; the foot's peak height
     (mean over swings), median height in swing, and mid-swing minimum (its lowest point over
     the middle of each swing, `MID`, lowest over swings), all in mm."""
-    h = foot_heights(model, clip) * 1000.0
+    h = swing_heights(model, clip) * 1000.0
     out = {}
     for j, side in enumerate(c.SIDES):
         runs = swings(h[:, j] / 1000.0, clip.fps, loop)
@@ -106,7 +106,7 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
     gap = _gap(model, names, min_mm / 1000.0)
     qpos = np.array(clip.qpos, np.float64)
     change = np.zeros((len(qpos), 2 * len(c.GAIT_JOINTS)))
-    h = foot_heights(model, clip)
+    h = swing_heights(model, clip)
     for j, side in enumerate(c.SIDES):
         cols = [names.index(f"{g}_{side}") for g in c.GAIT_JOINTS]
         for run in swings(h[:, j], clip.fps, loop):
