@@ -40,17 +40,25 @@ SCUFF_MM = 10.0
 def swing_heights(model: mujoco.MjModel, clip: Clip) -> np.ndarray:
     """[T, 2] height (m) of the right and left foot's lowest capsule point above the lower
     foot's, each frame; the clip's joints are set by name on the model's `init` pose."""
+    lows = _foot_lows(model, list(clip.joint_names))
+    out = np.array([lows(q) for q in np.asarray(clip.qpos, np.float64)])
+    return out - out.min(axis=1, keepdims=True)
+
+
+def _foot_lows(model: mujoco.MjModel, names: list[str]):
+    """lows(q) -> [2]: world height (m) of the right and left foot's lowest capsule point at the
+    pose with joints `names` at q and the rest at the model's `init` pose."""
     data = mujoco.MjData(model)
     key = model.key(c.INIT_KEY).id
-    adr = [model.jnt_qposadr[model.joint(n).id] for n in clip.joint_names]
+    adr = [model.jnt_qposadr[model.joint(n).id] for n in names]
     feet = [[model.geom(n).id for n in c.RIGID_FOOT_GEOMS[s]] for s in c.SIDES]
-    out = np.empty((len(clip.qpos), 2))
-    for t, q in enumerate(np.asarray(clip.qpos, np.float64)):
+
+    def lows(q):
         mujoco.mj_resetDataKeyframe(model, data, key)
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
-        out[t] = [min(capsule_bottom(model, data, g) for g in side) for side in feet]
-    return out - out.min(axis=1, keepdims=True)
+        return np.array([min(capsule_bottom(model, data, g) for g in side) for side in feet])
+    return lows
 
 
 def swings(height: np.ndarray, fps: float, loop: bool) -> list[np.ndarray]:
@@ -77,10 +85,11 @@ def clearance(model: mujoco.MjModel, clip: Clip, loop: bool) -> dict:
     """Per side ('r', 'l'): swings found; the share of frames in swing; the foot's peak height
     (mean over swings), median height in swing, and mid-swing minimum (its lowest point over
     the middle of each swing, `MID`, lowest over swings), all in mm."""
-    h = swing_heights(model, clip) * 1000.0
+    h = swing_heights(model, clip)
+    mm = h * 1000.0
     out = {}
     for j, side in enumerate(c.SIDES):
-        runs = swings(h[:, j] / 1000.0, clip.fps, loop)
+        runs = swings(h[:, j], clip.fps, loop)
         if not runs:
             out[side] = {"swings": 0}
             continue
@@ -88,9 +97,9 @@ def clearance(model: mujoco.MjModel, clip: Clip, loop: bool) -> dict:
                for r in runs]
         frames = np.concatenate(runs)
         out[side] = {"swings": len(runs), "swing_share": round(len(frames) / len(h), 3),
-                     "peak_mm": round(float(np.mean([h[r, j].max() for r in runs])), 1),
-                     "median_mm": round(float(np.median(h[frames, j])), 1),
-                     "mid_swing_min_mm": round(float(min(h[m, j].min() for m in mid)), 1)}
+                     "peak_mm": round(float(np.mean([mm[r, j].max() for r in runs])), 1),
+                     "median_mm": round(float(np.median(mm[frames, j])), 1),
+                     "mid_swing_min_mm": round(float(min(mm[m, j].min() for m in mid)), 1)}
     return out
 
 
@@ -121,16 +130,10 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
 
 def _gap(model: mujoco.MjModel, names: list[str], target: float):
     """gap(q, j): foot j's lowest point over the other foot's, less `target` (m), at pose q."""
-    data = mujoco.MjData(model)
-    key = model.key(c.INIT_KEY).id
-    adr = [model.jnt_qposadr[model.joint(n).id] for n in names]
-    feet = [[model.geom(n).id for n in c.RIGID_FOOT_GEOMS[s]] for s in c.SIDES]
+    lows = _foot_lows(model, names)
 
     def gap(q, j):
-        mujoco.mj_resetDataKeyframe(model, data, key)
-        data.qpos[adr] = q
-        mujoco.mj_kinematics(model, data)
-        low = [min(capsule_bottom(model, data, g) for g in side) for side in feet]
+        low = lows(q)
         return low[j] - low[1 - j] - target
     return gap
 
