@@ -124,7 +124,7 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
                 x = _smallest_lift(lambda x, q=qpos[t], j=j, cols=cols: gap(_moved(q, cols, x), j),
                                    len(cols), f"frame {t}, the {side} foot", min_mm)
                 qpos[t] = _moved(qpos[t], cols, x)
-                change[t, 3 * j: 3 * j + 3] = x
+                change[t, j * len(cols): (j + 1) * len(cols)] = x
     return dataclasses.replace(clip, qpos=qpos), change
 
 
