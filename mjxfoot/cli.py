@@ -304,6 +304,28 @@ def cmd_policy_clip(args) -> dict:
     return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
 
 
+def cmd_lift_clip(args) -> dict:
+    from mjxfoot.model.build import build
+    from mjxfoot.retarget import clearance as cl
+    from mjxfoot.retarget.clip import load_clip, save_clip
+
+    model = build(args.variant, model_dir=args.model_dir).model
+    contact = args.variant != "rigid"
+    clip = load_clip(args.input, [model.joint(j).name for j in range(model.njnt)])
+    loop = not args.open
+    before = cl.clearance(model, clip, loop, contact)
+    lifted, change = cl.lift(model, clip, args.mm, loop, args.edge, args.smooth, contact)
+    lifted = dataclasses.replace(lifted, source=(
+        f"{clip.source}; swing feet lifted to {args.mm} mm over the {args.variant} foot's "
+        f"contact geometry (mjxfoot lift-clip, edge {args.edge}, smooth {args.smooth})"))
+    after = cl.clearance(model, lifted, loop, contact)
+    _warn_scuffs({"swing_clearance": after}, args.clip)
+    return {"clip": str(save_clip(lifted, args.clip)), "from": str(args.input),
+            "variant": args.variant, "min_mm": args.mm, "edge": args.edge,
+            "smooth": args.smooth, **cl.change_summary(change, loop),
+            "swing_clearance_before": before, "swing_clearance": after}
+
+
 def cmd_curves(args) -> dict:
     from mjxfoot.rl.curves import last_eval, load_run, plot_curves
 
@@ -522,6 +544,22 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_policy_clip)
+    s = sub.add_parser("lift-clip", help="a clip whose swing feet clear the floor, by the "
+                       "least smooth change of hip, knee and ankle")
+    s.add_argument("input", help="the clip to lift (.npz)")
+    s.add_argument("--clip", required=True, help="the clip to write (.npz)")
+    s.add_argument("--mm", type=float, default=15.0,
+                   help="least height of the swing foot over the other foot")
+    s.add_argument("--variant", choices=("rigid", "flex"), default="rigid",
+                   help="whose foot must clear: the rigid capsules or the flex vertex spheres")
+    s.add_argument("--edge", type=float, default=0.1,
+                   help="share of each swing at either end left free (lift-off, landing)")
+    s.add_argument("--smooth", type=float, default=300.0,
+                   help="weight of the change's frame-to-frame second differences (0: frame "
+                   "by frame, the least change)")
+    s.add_argument("--open", action="store_true", help="the clip does not loop")
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_lift_clip)
     s = sub.add_parser("curves", help="learning curves of runs (PNG) and their last evaluation")
     s.add_argument("runs", nargs="+", help="run folders (or their metrics.jsonl)")
     s.add_argument("--png", default="curves.png")

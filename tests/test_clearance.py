@@ -1,6 +1,7 @@
 """Swing-foot clearance of a clip (`mjxfoot/retarget/clearance.py`)."""
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -72,3 +73,52 @@ def test_lift_holds_the_swing_foot_up_with_small_changes(rigid):
     assert np.degrees(np.abs(change)).max() < 5.0  # a few degrees at most, where it scrapes
     same, none = cl.lift(rigid, clip, 0.0, loop=True, edge=0.25)  # already clear of 0 mm
     assert not none.any() and np.array_equal(same.qpos, clip.qpos)
+
+
+def test_smooth_lift_stays_in_range_with_velocities_that_follow(rigid):
+    clip = load_clip(CLIPS / "opensim_walk_cycle.npz")
+    _, rough = cl.lift(rigid, clip, 15.0, loop=True, smooth=0.0)
+    lifted, change = cl.lift(rigid, clip, 15.0, loop=True, smooth=300.0)
+    after = cl.clearance(rigid, lifted, loop=True)
+    assert all(after[s]["mid_swing_min_mm"] >= 15.0 - 0.1 for s in "rl")
+    smooth, least = cl.change_summary(change, True), cl.change_summary(rough, True)
+    assert smooth["largest_step_deg"] < 0.5 * least["largest_step_deg"]  # no kinks
+    assert least["change_rms_deg"] < smooth["change_rms_deg"] < 2 * least["change_rms_deg"]
+    cols = [clip.joint_names.index(f"{g}_{s}") for s in "rl"
+            for g in ("hip_flexion", "knee_angle", "ankle_angle")]
+    np.testing.assert_allclose(lifted.qpos[:, cols] - clip.qpos[:, cols], change, atol=1e-12)
+    np.testing.assert_allclose(lifted.qvel[:, cols] - clip.qvel[:, cols],
+                               (np.roll(change, -1, 0) - np.roll(change, 1, 0)) * clip.fps / 2,
+                               atol=1e-9)
+    for i in cols:  # the knee sits on its limit at full extension: the lift keeps it in range
+        j = rigid.joint(clip.joint_names[i]).id
+        if rigid.jnt_limited[j]:
+            assert rigid.jnt_range[j, 0] - 1e-9 <= lifted.qpos[:, i].min()
+            assert lifted.qpos[:, i].max() <= rigid.jnt_range[j, 1] + 1e-9
+
+
+def test_lift_on_the_flex_foot_and_the_cli(built, tmp_path):
+    from mjxfoot.cli import main
+    from mjxfoot.errors import MjxfootError
+
+    flex = built["flex"].model
+    clip = load_clip(CLIPS / "opensim_walk_cycle.npz")
+    spheres = cl.foot_geoms(flex, contact=True)
+    assert [len(s) for s in spheres] == [67, 67]  # the vertex spheres that can touch the floor
+    assert {flex.geom_bodyid[g] for g in spheres[0]}.isdisjoint(
+        {flex.geom_bodyid[g] for g in spheres[1]})
+    with pytest.raises(MjxfootError, match="native flex"):
+        cl.foot_geoms(built["flex-native"].model, contact=True)
+    out, report = tmp_path / "lifted.npz", tmp_path / "lift.json"
+    assert main(["lift-clip", str(CLIPS / "opensim_walk_cycle.npz"), "--clip", str(out),
+                 "--variant", "flex", "--mm", "10", "--out", str(report)]) == 0
+    result = json.loads(report.read_text())
+    assert all(result["swing_clearance"][s]["mid_swing_min_mm"] >= 10.0 - 0.1 for s in "rl")
+    assert result["swing_clearance_before"]["r"]["mid_swing_min_mm"] < 10.0
+    assert 0 < result["change_rms_deg"] < 1.5
+    lifted = load_clip(out)
+    assert lifted.joint_names == clip.joint_names and "lift-clip" in lifted.source
+    assert cl.clearance(flex, lifted, loop=True, contact=True) == result["swing_clearance"]
+    assert main(["lift-clip", str(CLIPS / "opensim_walk_cycle.npz"), "--clip",
+                 str(tmp_path / "high.npz"), "--mm", "45"]) == 2  # out of the joints' reach
+    assert not (tmp_path / "high.npz").exists()

@@ -9,6 +9,7 @@ import numpy as np
 from flax import struct
 
 from mjxfoot import constants as c
+from mjxfoot.model.build import bodies_below, foot_floor_geoms, touches_floor
 from mjxfoot.retarget.clip import Clip
 
 
@@ -42,18 +43,13 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     every geom that collides with the floor, and native flex vertices (not geoms)."""
     floor = model.geom(c.FLOOR_GEOM).id
     heights = [mujoco.mj_geomDistance(model, data, g, floor, 10.0, None)
-               for g in range(model.ngeom) if g != floor and _touches(model, g, floor)]
+               for g in range(model.ngeom) if g != floor and touches_floor(model, g, floor)]
     if model.nflex:
         heights.append(float(np.min(data.flexvert_xpos[:, 2] - np.repeat(
             model.flex_radius, model.flex_vertnum)) - data.geom_xpos[floor, 2]))
     if not heights:
         raise ValueError("no geom or flex vertex of the model can touch the floor")
     return float(min(heights))
-
-
-def _touches(model: mujoco.MjModel, g: int, floor: int) -> bool:
-    return bool(model.geom_contype[g] & model.geom_conaffinity[floor]
-                or model.geom_conaffinity[g] & model.geom_contype[floor])
 
 
 def ground(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
@@ -90,9 +86,8 @@ def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarra
     deformable foot is one piece on the calcaneus, toes included, so on the same kinematics it
     leaves the ground later than the rigid foot, whose toes bend (docs/results.md)."""
     floor = model.geom(c.FLOOR_GEOM).id
-    sides = [_below(model, model.body(c.CALCANEUS_BODY[s]).id) for s in "rl"]
-    geoms = [[g for g in range(model.ngeom) if g != floor and _touches(model, g, floor)
-              and side[model.geom_bodyid[g]]] for side in sides]
+    sides = [bodies_below(model, model.body(c.CALCANEUS_BODY[s]).id) for s in "rl"]
+    geoms = foot_floor_geoms(model)
     verts = [side[model.flex_vertbodyid] for side in sides]
     radius = np.repeat(model.flex_radius, model.flex_vertnum)
     data = mujoco.MjData(model)
@@ -108,17 +103,6 @@ def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarra
                 h.append(float(z.min() - data.geom_xpos[floor, 2]))
             out[i, j] = min(h)
     return out
-
-
-def _below(model: mujoco.MjModel, root: int) -> np.ndarray:
-    """[nbody] bool: the body `root` and every body under it."""
-    mask = np.zeros(model.nbody, bool)
-    for b in range(model.nbody):
-        a = b
-        while a > 0 and a != root:
-            a = model.body_parentid[a]
-        mask[b] = a == root
-    return mask
 
 
 def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:

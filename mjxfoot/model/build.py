@@ -82,6 +82,46 @@ def capsule_bottom(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> flo
         geom, 0]
 
 
+def touches_floor(model: mujoco.MjModel, g: int, floor: int) -> bool:
+    """Whether geom g and the floor geom can collide (their contype/conaffinity bits meet)."""
+    return bool(model.geom_contype[g] & model.geom_conaffinity[floor]
+                or model.geom_conaffinity[g] & model.geom_contype[floor])
+
+
+def bodies_below(model: mujoco.MjModel, root: int) -> np.ndarray:
+    """[nbody] bool: the body `root` and every body under it."""
+    mask = np.zeros(model.nbody, bool)
+    for b in range(model.nbody):
+        a = b
+        while a > 0 and a != root:
+            a = model.body_parentid[a]
+        mask[b] = a == root
+    return mask
+
+
+def foot_floor_geoms(model: mujoco.MjModel) -> list[list[int]]:
+    """Per side ('r', 'l'): the geoms under that calcaneus that collide with the floor (the
+    rigid foot's capsules, or the flex foot's vertex spheres; native flex vertices are not
+    geoms)."""
+    floor = model.geom(c.FLOOR_GEOM).id
+    out = []
+    for side in c.SIDES:
+        under = bodies_below(model, model.body(c.CALCANEUS_BODY[side]).id)
+        out.append([g for g in range(model.ngeom) if g != floor and under[model.geom_bodyid[g]]
+                    and touches_floor(model, g, floor)])
+    return out
+
+
+def geom_bottom(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> float:
+    """World height of a sphere's or capsule's lowest surface point at the current pose."""
+    if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return float(data.geom_xpos[geom][2] - model.geom_size[geom, 0])
+    if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return float(capsule_bottom(model, data, geom))
+    raise MjxfootError(f"geom {model.geom(geom).name!r}: only spheres and capsules have a "
+                       "bottom here; the feet of every mjxfoot variant are made of these")
+
+
 def _rigid_sole(model: mujoco.MjModel, data: mujoco.MjData, side: str) -> np.ndarray:
     """World heel-back x, mid y and lowest z of the rigid foot's capsules at the current pose."""
     geoms = [model.geom(n).id for n in c.RIGID_FOOT_GEOMS[side]]

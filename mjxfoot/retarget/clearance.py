@@ -8,8 +8,10 @@ the floor by about 1-2 cm at their lowest point in mid-swing (the minimum toe cl
 1992).
 
 Heights are those of the rigid foot's skin capsules (`constants.RIGID_FOOT_GEOMS`, present in
-every variant) above the lower foot of the same frame, so a clip's grounding (one shift per clip
-in `mjxfoot retarget`, one per frame in the env) does not change them.
+every variant: the foot clips are made on) or, with `contact`, of the geoms of the model's own
+foot that touch the floor (the flex foot's vertex spheres), above the lower foot of the same
+frame, so a clip's grounding (one shift per clip in `mjxfoot retarget`, one per frame in the
+env) does not change them. Swings are always found on the rigid capsules: the clip's own.
 """
 
 from __future__ import annotations
@@ -18,10 +20,13 @@ import dataclasses
 
 import mujoco
 import numpy as np
-from scipy.optimize import minimize
+from scipy.linalg import solve_triangular
+from scipy.optimize import nnls
 
 from mjxfoot import constants as c
-from mjxfoot.model.build import capsule_bottom
+from mjxfoot.errors import MjxfootError
+from mjxfoot.model.build import foot_floor_geoms, geom_bottom
+from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget.clip import Clip
 
 SWING_MM = 1.0
@@ -33,31 +38,45 @@ MID = (0.25, 0.75)
 to land (near the floor at both ends by design)."""
 LIFT_EDGE = 0.1
 """`lift` holds the foot up from this share of each swing to the same share before its end."""
+LIFT_ITERATIONS = 50
+"""Linearizations `lift` takes at most (it converges in a handful)."""
 SCUFF_MM = 10.0
 """A mid-swing minimum below this is flagged: under the low end of healthy toe clearance."""
 
 
-def swing_heights(model: mujoco.MjModel, clip: Clip) -> np.ndarray:
-    """[T, 2] height (m) of the right and left foot's lowest capsule point above the lower
-    foot's, each frame; the clip's joints are set by name on the model's `init` pose."""
-    lows = _foot_lows(model, list(clip.joint_names))
+def swing_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
+    """[T, 2] height (m) of the right and left foot's lowest point above the lower foot's, each
+    frame (`foot_geoms(model, contact)`); the clip's joints are set by name on the model's
+    `init` pose."""
+    lows = _foot_lows(model, list(clip.joint_names), foot_geoms(model, contact))
     out = np.array([lows(q) for q in np.asarray(clip.qpos, np.float64)])
     return out - out.min(axis=1, keepdims=True)
 
 
-def _foot_lows(model: mujoco.MjModel, names: list[str]):
-    """lows(q) -> [2]: world height (m) of the right and left foot's lowest capsule point at the
-    pose with joints `names` at q and the rest at the model's `init` pose."""
+def foot_geoms(model: mujoco.MjModel, contact: bool = False) -> list[list[int]]:
+    """Per side ('r', 'l'): the rigid foot's skin capsules, or with `contact` the model's own
+    foot geoms that touch the floor (the flex foot's vertex spheres on `flex`)."""
+    if not contact:
+        return [[model.geom(n).id for n in c.RIGID_FOOT_GEOMS[s]] for s in c.SIDES]
+    if model.nflex:
+        raise MjxfootError("swing clearance on the foot's own contact geometry: this model's "
+                           "foot is a native flex, whose vertices are not geoms; use the 'flex' "
+                           "variant (the same mesh as vertex spheres)")
+    return foot_floor_geoms(model)
+
+
+def _foot_lows(model: mujoco.MjModel, names: list[str], feet: list[list[int]]):
+    """lows(q) -> [2]: world height (m) of the right and left foot's lowest point (geoms `feet`)
+    at the pose with joints `names` at q and the rest at the model's `init` pose."""
     data = mujoco.MjData(model)
     key = model.key(c.INIT_KEY).id
     adr = [model.jnt_qposadr[model.joint(n).id] for n in names]
-    feet = [[model.geom(n).id for n in c.RIGID_FOOT_GEOMS[s]] for s in c.SIDES]
 
     def lows(q):
         mujoco.mj_resetDataKeyframe(model, data, key)
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
-        return np.array([min(capsule_bottom(model, data, g) for g in side) for side in feet])
+        return np.array([min(geom_bottom(model, data, g) for g in side) for side in feet])
     return lows
 
 
@@ -81,15 +100,17 @@ def swings(height: np.ndarray, fps: float, loop: bool) -> list[np.ndarray]:
             and (loop or (r[0] > 0 and r[-1] < len(air) - 1))]
 
 
-def clearance(model: mujoco.MjModel, clip: Clip, loop: bool) -> dict:
-    """Per side ('r', 'l'): swings found; the share of frames in swing; the foot's peak height
-    (mean over swings), median height in swing, and mid-swing minimum (its lowest point over
-    the middle of each swing, `MID`, lowest over swings), all in mm."""
-    h = swing_heights(model, clip)
+def clearance(model: mujoco.MjModel, clip: Clip, loop: bool, contact: bool = False) -> dict:
+    """Per side ('r', 'l'): swings found (on the rigid capsules); the share of frames in swing;
+    the foot's peak height (mean over swings), median height in swing, and mid-swing minimum
+    (its lowest point over the middle of each swing, `MID`, lowest over swings), all in mm, of
+    `foot_geoms(model, contact)`."""
+    h = swing_heights(model, clip, contact)
     mm = h * 1000.0
+    found = swing_heights(model, clip) if contact else h
     out = {}
     for j, side in enumerate(c.SIDES):
-        runs = swings(h[:, j], clip.fps, loop)
+        runs = swings(found[:, j], clip.fps, loop)
         if not runs:
             out[side] = {"swings": 0}
             continue
@@ -104,57 +125,127 @@ def clearance(model: mujoco.MjModel, clip: Clip, loop: bool) -> dict:
 
 
 def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
-         edge: float = LIFT_EDGE) -> tuple[Clip, np.ndarray]:
-    """The clip with each swing foot at least `min_mm` over the floor (the other foot on it) from
-    `edge` of its swing to `edge` before its end, by the smallest change (least squares, frame by
-    frame) of that leg's hip flexion, knee and ankle (`constants.GAIT_JOINTS`), every other joint
-    as it was. Returns the clip (velocities as they were) and the change [T, 6] (rad; right leg's
-    three, then the left's). Frame by frame and kinematic, the change's size is a lower bound on
-    what clearing the floor costs a gait that otherwise follows the clip."""
+         edge: float = LIFT_EDGE, smooth: float = 0.0,
+         contact: bool = False) -> tuple[Clip, np.ndarray]:
+    """The clip with each swing foot at least `min_mm` over the other foot from `edge` of its
+    swing to `edge` before its end, by the smallest change of that leg's hip flexion, knee and
+    ankle (`constants.GAIT_JOINTS`) within their ranges, every other joint as it was; velocities
+    follow the change.
+
+    The change minimizes |x|^2 + smooth |D2 x|^2 over each swing (D2: second differences from
+    frame to frame, zero outside the swing), so `smooth` = 0 is frame by frame (a kinematic lower
+    bound on what clearing the floor costs a gait that otherwise follows the clip) and a larger
+    one spreads it into a motion without kinks (a few hundred: a clip to train on). Heights of
+    `foot_geoms(model, contact)`. Returns the clip and the change [T, 6] (rad; right leg's
+    three, then the left's)."""
     names = list(clip.joint_names)
-    gap = _gap(model, names, min_mm / 1000.0)
+    lows = _foot_lows(model, names, foot_geoms(model, contact))
     qpos = np.array(clip.qpos, np.float64)
-    change = np.zeros((len(qpos), 2 * len(c.GAIT_JOINTS)))
+    k = len(c.GAIT_JOINTS)
+    change = np.zeros((len(qpos), 2 * k))
     h = swing_heights(model, clip)
     for j, side in enumerate(c.SIDES):
         cols = [names.index(f"{g}_{side}") for g in c.GAIT_JOINTS]
+
+        def gap(q, j=j):
+            low = lows(q)
+            return low[j] - low[1 - j] - min_mm / 1000.0
         for run in swings(h[:, j], clip.fps, loop):
             n = len(run)
-            for t in run[int(edge * n): n - int(edge * n)]:
-                x = _smallest_lift(lambda x, q=qpos[t], j=j, cols=cols: gap(_moved(q, cols, x), j),
-                                   len(cols), f"frame {t}, the {side} foot", min_mm)
-                qpos[t] = _moved(qpos[t], cols, x)
-                change[t, j * len(cols): (j + 1) * len(cols)] = x
-    return dataclasses.replace(clip, qpos=qpos), change
+            held = np.arange(int(edge * n), n - int(edge * n))
+            x = _least_lift(gap, qpos[run], cols, held, smooth, _ranges(model, names, cols),
+                            f"the {side} foot's swing from frame {run[0]}", min_mm)
+            qpos[np.ix_(run, cols)] += x
+            change[run, j * k: (j + 1) * k] = x
+    moved = [names.index(f"{g}_{s}") for s in c.SIDES for g in c.GAIT_JOINTS]
+    qvel = np.array(clip.qvel, np.float64)
+    qvel[:, moved] += sig.velocities(change, clip.fps, loop)
+    return dataclasses.replace(clip, qpos=qpos, qvel=qvel), change
 
 
-def _gap(model: mujoco.MjModel, names: list[str], target: float):
-    """gap(q, j): foot j's lowest point over the other foot's, less `target` (m), at pose q."""
-    lows = _foot_lows(model, names)
-
-    def gap(q, j):
-        low = lows(q)
-        return low[j] - low[1 - j] - target
-    return gap
+def _ranges(model: mujoco.MjModel, names: list[str], cols: list[int]) -> np.ndarray:
+    """[k, 2] the range of each joint `names[col]` (+-inf where it has none)."""
+    ids = [model.joint(names[i]).id for i in cols]
+    return np.where(model.jnt_limited[ids, None], model.jnt_range[ids], [-np.inf, np.inf])
 
 
-def _moved(q: np.ndarray, cols: list[int], x: np.ndarray) -> np.ndarray:
-    out = np.array(q, np.float64)
-    out[cols] += x
-    return out
+def _least_lift(gap, base: np.ndarray, cols: list[int], held: np.ndarray, smooth: float,
+                ranges: np.ndarray, where: str, min_mm: float) -> np.ndarray:
+    """[n, k] least change x (in `lift`'s norm) of columns `cols` of the poses `base` [n, J] with
+    gap(pose) >= 0 at the frames `held` and the joints in `ranges` [k, 2]; zeros where every
+    gap already is."""
+    n, k = len(base), len(cols)
+    limits, limit_b = _range_rows(ranges[:, 0] - base[:, cols], ranges[:, 1] - base[:, cols])
+
+    def pose(t, xt):
+        q = base[t].copy()
+        q[cols] += xt
+        return q
+
+    def gaps(x):
+        xs = x.reshape(n, k)
+        return np.array([gap(pose(t, xs[t])) for t in held])
+
+    def jac(x, step=1e-6):  # gap t depends on frame t's change alone
+        xs, out = x.reshape(n, k), np.zeros((len(held), n * k))
+        for i, t in enumerate(held):
+            g0 = gap(pose(t, xs[t]))
+            for m in range(k):
+                e = xs[t].copy()
+                e[m] += step
+                out[i, t * k + m] = (gap(pose(t, e)) - g0) / step
+        return out
+
+    x = np.zeros(n * k)
+    if (gaps(x) >= 0).all():
+        return x.reshape(n, k)
+    d2 = np.diag(np.full(n, -2.0)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
+    chol = np.linalg.cholesky(np.kron(np.eye(n) + smooth * d2.T @ d2, np.eye(k)))
+    for _ in range(LIFT_ITERATIONS):  # sequential least-distance programs on linearized gaps
+        g, jg = gaps(x), jac(x)
+        step = _least_distance(chol, np.vstack([jg, limits]),
+                               np.concatenate([jg @ x - g, limit_b])) - x
+        x = x + step
+        if np.abs(step).max() < 1e-8 and gaps(x).min() > -1e-5:
+            return x.reshape(n, k)
+    raise MjxfootError(f"lift: {where} does not reach {min_mm} mm by hip, knee and ankle within "
+                       f"{LIFT_ITERATIONS} linearizations; ask for less, or leave more of the "
+                       "swing's ends out (a larger edge)")
 
 
-def _smallest_lift(gap_of, n: int, where: str, min_mm: float) -> np.ndarray:
-    """The least-squares x with gap_of(x) >= 0 (0 where it already is)."""
-    if gap_of(np.zeros(n)) >= 0:
-        return np.zeros(n)
-    res = minimize(lambda x: x @ x, np.zeros(n), method="SLSQP",
-                   constraints=[{"type": "ineq", "fun": gap_of}],
-                   options={"ftol": 1e-12, "maxiter": 200})
-    if not res.success or gap_of(res.x) < -1e-4:
-        raise RuntimeError(f"lift: {where} does not reach {min_mm} mm by hip, knee and ankle "
-                           f"({res.message}); ask for less, or leave more of the swing's ends out")
-    return res.x
+def _range_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) with a x >= b saying lo <= x <= hi for the finite bounds of x = [n, k] flattened."""
+    lo, hi = lo.ravel(), hi.ravel()
+    rows = [(i, 1.0, lo[i]) for i in np.flatnonzero(np.isfinite(lo))]
+    rows += [(i, -1.0, -hi[i]) for i in np.flatnonzero(np.isfinite(hi))]
+    a = np.zeros((len(rows), len(lo)))
+    for r, (i, sign, _) in enumerate(rows):
+        a[r, i] = sign
+    return a, np.array([b for *_, b in rows])
+
+
+def _least_distance(chol: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The y of least y^T C y (C = chol chol^T) with a y >= b, by Lawson and Hanson's
+    least-distance program: one non-negative least squares on its dual."""
+    g = solve_triangular(chol, a.T, lower=True).T  # z = chol^T y: least |z| with g z >= b
+    e = np.vstack([g.T, b[None, :]])
+    f = np.zeros(len(e))
+    f[-1] = 1.0
+    r = e @ nnls(e, f, maxiter=50 * e.shape[1])[0] - f
+    if abs(r[-1]) < 1e-12:
+        raise MjxfootError("lift: the linearized clearance constraints have no solution; ask "
+                           "for less height, or a larger edge")
+    return solve_triangular(chol.T, -r[:-1] / r[-1], lower=False)
+
+
+def change_summary(change: np.ndarray, loop: bool) -> dict:
+    """Size of a `lift` change [T, 6] (deg): RMS over the frames and six joints, largest, and
+    largest from one frame to the next (across a loop's seam too)."""
+    deg = np.degrees(change)
+    steps = np.diff(np.concatenate([deg, deg[:1]]) if loop else deg, axis=0)
+    return {"change_rms_deg": round(float(np.sqrt(np.mean(deg ** 2))), 3),
+            "change_max_deg": round(float(np.abs(deg).max()), 3),
+            "largest_step_deg": round(float(np.abs(steps).max()), 3)}
 
 
 def scuff_warnings(report: dict, name: str) -> list[str]:
@@ -162,6 +253,6 @@ def scuff_warnings(report: dict, name: str) -> list[str]:
     return [f"{name}: the {'right' if side == 'r' else 'left'} swing foot passes "
             f"{r['mid_swing_min_mm']:.1f} mm above the floor in mid-swing (healthy toe "
             "clearance: about 10-20 mm); a simulated foot scuffs there, so a policy walks off the "
-            "clip to clear it (clearance.lift gives the least change that does; "
-            "docs/retargeting.md, 'Swing clearance')"
+            "clip to clear it (`mjxfoot lift-clip` makes a clip that clears it by the least "
+            "change; docs/retargeting.md, 'Swing clearance')"
             for side, r in report.items() if r.get("swings") and r["mid_swing_min_mm"] < SCUFF_MM]
