@@ -120,5 +120,5 @@ def test_lift_on_the_flex_foot_and_the_cli(built, tmp_path):
     assert lifted.joint_names == clip.joint_names and "lift-clip" in lifted.source
     assert cl.clearance(flex, lifted, loop=True, contact=True) == result["swing_clearance"]
     assert main(["lift-clip", str(CLIPS / "opensim_walk_cycle.npz"), "--clip",
-                 str(tmp_path / "high.npz"), "--mm", "45"]) == 2  # out of the joints' reach
+                 str(tmp_path / "high.npz"), "--mm", "1000"]) == 2  # out of the joints' reach
     assert not (tmp_path / "high.npz").exists()

@@ -38,8 +38,13 @@ MID = (0.25, 0.75)
 to land (near the floor at both ends by design)."""
 LIFT_EDGE = 0.1
 """`lift` holds the foot up from this share of each swing to the same share before its end."""
-LIFT_ITERATIONS = 50
-"""Linearizations `lift` takes at most (it converges in a handful)."""
+LIFT_ITERATIONS = 200
+"""Linearizations `lift` takes at most: without the heights' curvature in its steps it converges
+linearly, in 5-80 on the shipped clips."""
+LIFT_TOL = 1e-6
+"""`lift` stops when its step is under this (rad) and every height is reached."""
+NEAR_M = 0.03
+"""A foot geom this far over its height to clear, or less, is a constraint of `lift`'s step."""
 SCUFF_MM = 10.0
 """A mid-swing minimum below this is flagged: under the low end of healthy toe clearance."""
 
@@ -48,8 +53,8 @@ def swing_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> n
     """[T, 2] height (m) of the right and left foot's lowest point above the lower foot's, each
     frame (`foot_geoms(model, contact)`); the clip's joints are set by name on the model's
     `init` pose."""
-    lows = _foot_lows(model, list(clip.joint_names), foot_geoms(model, contact))
-    out = np.array([lows(q) for q in np.asarray(clip.qpos, np.float64)])
+    bottoms = _foot_bottoms(model, list(clip.joint_names), foot_geoms(model, contact))
+    out = np.array([[b.min() for b in bottoms(q)] for q in np.asarray(clip.qpos, np.float64)])
     return out - out.min(axis=1, keepdims=True)
 
 
@@ -65,19 +70,19 @@ def foot_geoms(model: mujoco.MjModel, contact: bool = False) -> list[list[int]]:
     return foot_floor_geoms(model)
 
 
-def _foot_lows(model: mujoco.MjModel, names: list[str], feet: list[list[int]]):
-    """lows(q) -> [2]: world height (m) of the right and left foot's lowest point (geoms `feet`)
+def _foot_bottoms(model: mujoco.MjModel, names: list[str], feet: list[list[int]]):
+    """bottoms(q) -> per side, [G] world height (m) of the lowest point of each geom in `feet`,
     at the pose with joints `names` at q and the rest at the model's `init` pose."""
     data = mujoco.MjData(model)
     key = model.key(c.INIT_KEY).id
     adr = [model.jnt_qposadr[model.joint(n).id] for n in names]
 
-    def lows(q):
+    def bottoms(q):
         mujoco.mj_resetDataKeyframe(model, data, key)
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
-        return np.array([min(geom_bottom(model, data, g) for g in side) for side in feet])
-    return lows
+        return [np.array([geom_bottom(model, data, g) for g in side]) for side in feet]
+    return bottoms
 
 
 def swings(height: np.ndarray, fps: float, loop: bool) -> list[np.ndarray]:
@@ -139,7 +144,7 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
     `foot_geoms(model, contact)`. Returns the clip and the change [T, 6] (rad; right leg's
     three, then the left's)."""
     names = list(clip.joint_names)
-    lows = _foot_lows(model, names, foot_geoms(model, contact))
+    bottoms = _foot_bottoms(model, names, foot_geoms(model, contact))
     qpos = np.array(clip.qpos, np.float64)
     k = len(c.GAIT_JOINTS)
     change = np.zeros((len(qpos), 2 * k))
@@ -147,9 +152,9 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
     for j, side in enumerate(c.SIDES):
         cols = [names.index(f"{g}_{side}") for g in c.GAIT_JOINTS]
 
-        def gap(q, j=j):
-            low = lows(q)
-            return low[j] - low[1 - j] - min_mm / 1000.0
+        def gap(q, j=j):  # [G] each geom of the swing foot over the other foot's lowest
+            feet = bottoms(q)
+            return feet[j] - feet[1 - j].min() - min_mm / 1000.0
         for run in swings(h[:, j], clip.fps, loop):
             n = len(run)
             held = np.arange(int(edge * n), n - int(edge * n))
@@ -172,8 +177,9 @@ def _ranges(model: mujoco.MjModel, names: list[str], cols: list[int]) -> np.ndar
 def _least_lift(gap, base: np.ndarray, cols: list[int], held: np.ndarray, smooth: float,
                 ranges: np.ndarray, where: str, min_mm: float) -> np.ndarray:
     """[n, k] least change x (in `lift`'s norm) of columns `cols` of the poses `base` [n, J] with
-    gap(pose) >= 0 at the frames `held` and the joints in `ranges` [k, 2]; zeros where every
-    gap already is."""
+    gap(pose) >= 0 (each of the swing foot's geoms) at the frames `held` and the joints in
+    `ranges` [k, 2]; zeros where every gap already is. Each geom is its own constraint, so the
+    linearization stays smooth where the lowest point moves from heel to toes."""
     n, k = len(base), len(cols)
     limits, limit_b = _range_rows(ranges[:, 0] - base[:, cols], ranges[:, 1] - base[:, cols])
 
@@ -182,31 +188,34 @@ def _least_lift(gap, base: np.ndarray, cols: list[int], held: np.ndarray, smooth
         q[cols] += xt
         return q
 
-    def gaps(x):
+    def linearized(x, step=1e-6):
+        """gaps [H, G] and their derivatives [H, G, k] (frame t's gaps move with its x alone)."""
         xs = x.reshape(n, k)
-        return np.array([gap(pose(t, xs[t])) for t in held])
-
-    def jac(x, step=1e-6):  # gap t depends on frame t's change alone
-        xs, out = x.reshape(n, k), np.zeros((len(held), n * k))
-        for i, t in enumerate(held):
-            g0 = gap(pose(t, xs[t]))
-            for m in range(k):
-                e = xs[t].copy()
-                e[m] += step
-                out[i, t * k + m] = (gap(pose(t, e)) - g0) / step
-        return out
+        g = np.array([gap(pose(t, xs[t])) for t in held])
+        d = np.stack([np.stack([(gap(pose(t, xs[t] + step * e)) - g[i]) / step
+                                for e in np.eye(k)], axis=-1) for i, t in enumerate(held)])
+        return g, d
 
     x = np.zeros(n * k)
-    if (gaps(x) >= 0).all():
+    g, d = linearized(x)
+    if (g >= 0).all():
         return x.reshape(n, k)
     d2 = np.diag(np.full(n, -2.0)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
     chol = np.linalg.cholesky(np.kron(np.eye(n) + smooth * d2.T @ d2, np.eye(k)))
     for _ in range(LIFT_ITERATIONS):  # sequential least-distance programs on linearized gaps
-        g, jg = gaps(x), jac(x)
-        step = _least_distance(chol, np.vstack([jg, limits]),
-                               np.concatenate([jg @ x - g, limit_b])) - x
-        x = x + step
-        if np.abs(step).max() < 1e-8 and gaps(x).min() > -1e-5:
+        near = np.argwhere(g < NEAR_M)  # (frame in held, geom) rows that may bind
+        a = np.zeros((len(near), n * k))
+        for r, (i, m) in enumerate(near):
+            a[r, held[i] * k: held[i] * k + k] = d[i, m]
+        y = _least_distance(chol, np.vstack([a, limits]),
+                            np.concatenate([a @ x - g[near[:, 0], near[:, 1]], limit_b]))
+        if y is None:
+            raise MjxfootError(f"lift: {where} cannot reach {min_mm} mm with hip, knee and ankle "
+                               "in their ranges; ask for less, or leave more of the swing's ends "
+                               "out (a larger edge)")
+        step, x = y - x, y
+        g, d = linearized(x)
+        if np.abs(step).max() < LIFT_TOL and g.min() > -1e-5:
             return x.reshape(n, k)
     raise MjxfootError(f"lift: {where} does not reach {min_mm} mm by hip, knee and ankle within "
                        f"{LIFT_ITERATIONS} linearizations; ask for less, or leave more of the "
@@ -224,17 +233,16 @@ def _range_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return a, np.array([b for *_, b in rows])
 
 
-def _least_distance(chol: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _least_distance(chol: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """The y of least y^T C y (C = chol chol^T) with a y >= b, by Lawson and Hanson's
-    least-distance program: one non-negative least squares on its dual."""
+    least-distance program (one non-negative least squares on its dual); None if there is none."""
     g = solve_triangular(chol, a.T, lower=True).T  # z = chol^T y: least |z| with g z >= b
     e = np.vstack([g.T, b[None, :]])
     f = np.zeros(len(e))
     f[-1] = 1.0
     r = e @ nnls(e, f, maxiter=50 * e.shape[1])[0] - f
     if abs(r[-1]) < 1e-12:
-        raise MjxfootError("lift: the linearized clearance constraints have no solution; ask "
-                           "for less height, or a larger edge")
+        return None
     return solve_triangular(chol.T, -r[:-1] / r[-1], lower=False)
 
 
