@@ -122,3 +122,16 @@ def test_lift_on_the_flex_foot_and_the_cli(built, tmp_path):
     assert main(["lift-clip", str(CLIPS / "opensim_walk_cycle.npz"), "--clip",
                  str(tmp_path / "high.npz"), "--mm", "1000"]) == 2  # out of the joints' reach
     assert not (tmp_path / "high.npz").exists()
+
+
+def test_shipped_lifted_own_clip_clears_the_flex_foot(built):
+    """Stage 1's own kinematics drag the deformable foot's left toes (0 mm in mid-swing); the
+    lifted clip that ships holds both feet 15 mm up at under 1 deg RMS (docs/results.md)."""
+    flex = built["flex"].model
+    own = cl.clearance(flex, load_clip(CLIPS / "rigid_kq2_policy.npz"), loop=True, contact=True)
+    lifted = load_clip(CLIPS / "rigid_kq2_policy_lift15_flex.npz")
+    after = cl.clearance(flex, lifted, loop=True, contact=True)
+    report = json.loads((CLIPS / "rigid_kq2_policy_lift15_flex.report.json").read_text())
+    assert own["l"]["mid_swing_min_mm"] < 1.0
+    assert all(after[s]["mid_swing_min_mm"] >= 15.0 - 0.1 for s in "rl")
+    assert after == report["swing_clearance"] and report["change_rms_deg"] < 1.0
