@@ -7,9 +7,9 @@ in hip, knee and ankle tracking (`lift` finds the least it can be). Healthy adul
 the floor by about 1-2 cm at their lowest point in mid-swing (the minimum toe clearance; Winter
 1992).
 
-Heights are those of the rigid foot's skin capsules (`constants.RIGID_FOOT_GEOMS`, present in
-every variant: the foot clips are made on) or, with `contact`, of the geoms of the model's own
-foot that touch the floor (the flex foot's vertex spheres), above the lower foot of the same
+Heights are those of the rigid foot's skin capsules (`constants.RIGID_FOOT_GEOMS`: present in
+every variant, and the foot clips are made on) or, with `contact`, of the geoms of the model's
+own foot that touch the floor (the flex foot's vertex spheres), above the lower foot of the same
 frame, so a clip's grounding (one shift per clip in `mjxfoot retarget`, one per frame in the
 env) does not change them. Swings are always found on the rigid capsules: the clip's own.
 """
