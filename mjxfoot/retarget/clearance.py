@@ -203,12 +203,8 @@ def _least_lift(gap, base: np.ndarray, cols: list[int], held: np.ndarray, smooth
     d2 = np.diag(np.full(n, -2.0)) + np.diag(np.ones(n - 1), 1) + np.diag(np.ones(n - 1), -1)
     chol = np.linalg.cholesky(np.kron(np.eye(n) + smooth * d2.T @ d2, np.eye(k)))
     for _ in range(LIFT_ITERATIONS):  # sequential least-distance programs on linearized gaps
-        near = np.argwhere(g < NEAR_M)  # (frame in held, geom) rows that may bind
-        a = np.zeros((len(near), n * k))
-        for r, (i, m) in enumerate(near):
-            a[r, held[i] * k: held[i] * k + k] = d[i, m]
-        y = _least_distance(chol, np.vstack([a, limits]),
-                            np.concatenate([a @ x - g[near[:, 0], near[:, 1]], limit_b]))
+        a, b = _gap_rows(g, d, held, x)
+        y = _least_distance(chol, np.vstack([a, limits]), np.concatenate([b, limit_b]))
         if y is None:
             raise MjxfootError(f"lift: {where} cannot reach {min_mm} mm with hip, knee and ankle "
                                "in their ranges; ask for less, or leave more of the swing's ends "
@@ -220,6 +216,18 @@ def _least_lift(gap, base: np.ndarray, cols: list[int], held: np.ndarray, smooth
     raise MjxfootError(f"lift: {where} does not reach {min_mm} mm by hip, knee and ankle within "
                        f"{LIFT_ITERATIONS} linearizations; ask for less, or leave more of the "
                        "swing's ends out (a larger edge)")
+
+
+def _gap_rows(g: np.ndarray, d: np.ndarray, held: np.ndarray,
+              x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) with a y >= b the gaps g [H, G] linearized at x (derivatives d [H, G, k]) for the
+    change y; only the gaps under `NEAR_M`, which may bind."""
+    near = np.argwhere(g < NEAR_M)
+    k = d.shape[-1]
+    a = np.zeros((len(near), len(x)))
+    for r, (i, m) in enumerate(near):
+        a[r, held[i] * k: held[i] * k + k] = d[i, m]
+    return a, a @ x - g[near[:, 0], near[:, 1]]
 
 
 def _range_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
