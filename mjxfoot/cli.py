@@ -301,6 +301,8 @@ def cmd_policy_clip(args) -> dict:
     clip, stats = record_policy_clip(policy, args.variant, args.episodes, args.steps, args.seed,
                                      args.settle_s, args.model_dir, source)
     _warn_scuffs(stats, args.clip)
+    _warn_scuffs({"swing_clearance": stats["swing_clearance_flex"]},
+                 f"{args.clip} on the flex foot's vertex spheres")
     return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
 
 

@@ -135,3 +135,13 @@ def test_shipped_lifted_own_clip_clears_the_flex_foot(built):
     assert own["l"]["mid_swing_min_mm"] < 1.0
     assert all(after[s]["mid_swing_min_mm"] >= 15.0 - 0.1 for s in "rl")
     assert after == report["swing_clearance"] and report["change_rms_deg"] < 1.0
+
+
+def test_the_policy_clip_report_warns_for_the_flex_foot():
+    """`mjxfoot policy-clip` reports both feet's clearance; stage 1's own gait (the shipped
+    `rigid_policy` report, by that command) clears the rigid foot and scrapes the flex one."""
+    report = json.loads((CLIPS / "rigid_policy.report.json").read_text())
+    assert report["swing_clearance_flex"]["l"]["mid_swing_min_mm"] < 1.0
+    assert report["swing_clearance_flex"]["r"]["mid_swing_min_mm"] > 15.0
+    lines = cl.scuff_warnings(report["swing_clearance_flex"], "own.npz on the flex foot")
+    assert len(lines) == 1 and "left swing foot" in lines[0] and "lift-clip" in lines[0]

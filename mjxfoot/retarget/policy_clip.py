@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjxfoot.errors import MjxfootError
+from mjxfoot.model.build import build
 from mjxfoot.retarget.clearance import clearance
 from mjxfoot.retarget.clip import Clip
 
@@ -102,4 +103,8 @@ def record_policy_clip(policy, variant: str | None = None, episodes: int = 64,
     from mjxfoot.analysis.rollouts import mjx_trajectory
 
     env, traj = mjx_trajectory(policy, variant, episodes, steps, seed, model_dir)
-    return clip_from_rollout(traj, env, settle_s, source)
+    clip, stats = clip_from_rollout(traj, env, settle_s, source)
+    # the clip is stage 2's reference: can the deformable foot, which has no toe joint, follow it
+    flex = env.built if env.built.variant == "flex" else build("flex", model_dir=model_dir)
+    return clip, {**stats, "swing_clearance_flex": clearance(flex.model, clip, loop=True,
+                                                             contact=True)}
