@@ -236,14 +236,15 @@ def cmd_retarget(args) -> dict:
         clip = dataclasses.replace(clip, source=f"{clip.source}; {args.note}")
     save_clip(clip, args.clip)
     report.pop("residual_per_frame_mm", None)
-    _warn_scuffs(report, args.clip)
+    _warn_scuffs(report["swing_clearance"], args.clip)
     return {"clip": str(args.clip), "source": clip.source, **report}
 
 
-def _warn_scuffs(report: dict, name) -> None:
+def _warn_scuffs(clearance: dict, name) -> None:
+    """Print `clearance.scuff_warnings` of a swing-clearance report to stderr."""
     from mjxfoot.retarget.clearance import scuff_warnings
 
-    for line in scuff_warnings(report["swing_clearance"], str(name)):
+    for line in scuff_warnings(clearance, str(name)):
         print(f"warning: {line}", file=sys.stderr)
 
 
@@ -300,9 +301,8 @@ def cmd_policy_clip(args) -> dict:
               f"{args.seed}, settle {args.settle_s} s)")
     clip, stats = record_policy_clip(policy, args.variant, args.episodes, args.steps, args.seed,
                                      args.settle_s, args.model_dir, source)
-    _warn_scuffs(stats, args.clip)
-    _warn_scuffs({"swing_clearance": stats["swing_clearance_flex"]},
-                 f"{args.clip} on the flex foot's vertex spheres")
+    _warn_scuffs(stats["swing_clearance"], args.clip)
+    _warn_scuffs(stats["swing_clearance_flex"], f"{args.clip} on the flex foot's vertex spheres")
     return {"policy": str(args.policy), "clip": str(save_clip(clip, args.clip)), **stats}
 
 
@@ -321,7 +321,7 @@ def cmd_lift_clip(args) -> dict:
         f"{clip.source}; swing feet lifted to {args.mm} mm over the {args.variant} foot's "
         f"contact geometry (mjxfoot lift-clip, edge {args.edge}, smooth {args.smooth})"))
     after = cl.clearance(model, lifted, loop, contact)
-    _warn_scuffs({"swing_clearance": after}, args.clip)
+    _warn_scuffs(after, args.clip)
     return {"clip": str(save_clip(lifted, args.clip)), "from": str(args.input),
             "variant": args.variant, "min_mm": args.mm, "edge": args.edge,
             "smooth": args.smooth, **cl.change_summary(change, loop),

@@ -149,8 +149,10 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
     k = len(c.GAIT_JOINTS)
     change = np.zeros((len(qpos), 2 * k))
     h = swing_heights(model, clip)
+    moved = [names.index(f"{g}_{s}") for s in c.SIDES for g in c.GAIT_JOINTS]
     for j, side in enumerate(c.SIDES):
-        cols = [names.index(f"{g}_{side}") for g in c.GAIT_JOINTS]
+        cols = moved[j * k: (j + 1) * k]
+        ranges = _ranges(model, names, cols)
 
         def gap(q, j=j):  # [G] each geom of the swing foot over the other foot's lowest
             feet = bottoms(q)
@@ -158,11 +160,10 @@ def lift(model: mujoco.MjModel, clip: Clip, min_mm: float, loop: bool,
         for run in swings(h[:, j], clip.fps, loop):
             n = len(run)
             held = np.arange(int(edge * n), n - int(edge * n))
-            x = _least_lift(gap, qpos[run], cols, held, smooth, _ranges(model, names, cols),
+            x = _least_lift(gap, qpos[run], cols, held, smooth, ranges,
                             f"the {side} foot's swing from frame {run[0]}", min_mm)
             qpos[np.ix_(run, cols)] += x
             change[run, j * k: (j + 1) * k] = x
-    moved = [names.index(f"{g}_{s}") for s in c.SIDES for g in c.GAIT_JOINTS]
     qvel = np.array(clip.qvel, np.float64)
     qvel[:, moved] += sig.velocities(change, clip.fps, loop)
     return dataclasses.replace(clip, qpos=qpos, qvel=qvel), change
