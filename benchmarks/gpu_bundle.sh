@@ -2,33 +2,45 @@
 # Pack what the GPU machine lacks for the device tool's 64 MiB carry limit, in two parts:
 #   .devpack1/base.tar.xz  mujoco, mujoco-mjx, trimesh, tqdm, tensorboardX (from .whl/) and the
 #                          MS-Human-700 model (from .devshared/): enough for the JAX backend
-#   .devpack1/warp.1, .devpack2/warp.2  warp-lang 1.18 (impl=warp), one xz stream cut in two
-#                          (warp's CUDA library alone is 81 MB compressed)
+#   .devpack1/warp.1, .devpack2/warp.2, ...  warp-lang 1.18 (impl=warp), one xz stream cut in
+#                          as many parts as the tree leaves room for (warp's CUDA library alone
+#                          is 81 MB compressed); .devpack1/warp.parts says how many
 # So the machine's first call (carry [".devpack1"]) can already run JAX-backend work, and the
-# second (carry [".devpack2"], while warm) adds MuJoCo Warp; benchmarks/gpu_env.sh unpacks them.
+# next ones (carry [".devpack2"], then [".devpack3"] if there is one, while warm) add MuJoCo
+# Warp: benchmarks/gpu_env.sh unpacks it once all its parts have come.
 # Usage, from the repository root: bash benchmarks/gpu_bundle.sh   (needs .whl/ and .devshared/;
 # in a fresh checkout, about 10 minutes in all:
 #   ../shared/tools/device-wheels.sh tqdm tensorboardX
 #   mkdir -p .devshared/models && cp -r ../shared/models/ms-human-700 .devshared/models/
 #   for p in /.whl/ /.devshared/ /.devruns/; do echo $p >> .git/info/exclude; done)
 # The tree grows with each commit; once a part no longer fits ("the working tree is larger than
-# 64 MiB"), RESPLIT=1 bash benchmarks/gpu_bundle.sh only moves the cut between the two parts.
+# 64 MiB"), RESPLIT=1 bash benchmarks/gpu_bundle.sh only cuts warp's stream again, into more
+# parts if it must (two held it up to a tree of about 15 MB, 2026-12-21).
 set -euo pipefail
 # a part's budget: the carry limit (64 MiB) less the working tree (tracked and untracked files
 # that git does not ignore, which travel with every call) and 0.5 MiB to spare for later commits
 # (1 MiB left too little once the tree held 13 MB, 2026-12-19)
 tree=$(git ls-files -z --cached --others --exclude-standard | du -cb --files0-from=- | tail -1 | cut -f1)
 limit=$(( (64 * 1024 * 1024) - (512 * 1024) - tree ))
-split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full
-  local first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) ))
+split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full, then a part a pack
+  local first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) )) size n=1 p
+  size=$(stat -c %s "$1")
+  [ "$first" -gt 0 ] || { echo "no room for warp beside base.tar.xz under the carry limit"; exit 1; }
+  rm -f .devpack*/warp.*
   head -c "$first" "$1" > .devpack1/warp.1
-  tail -c +$(( first + 1 )) "$1" > .devpack2/warp.2
-  [ "$(stat -c %s .devpack2/warp.2)" -le "$limit" ] || { echo "warp.2 is over the carry limit"; exit 1; }
+  while [ $(( first + (n - 1) * limit )) -lt "$size" ]; do
+    n=$((n + 1)); p=.devpack$n; mkdir -p "$p"
+    tail -c +$(( first + (n - 2) * limit + 1 )) "$1" | head -c "$limit" > "$p/warp.$n"
+    grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude
+  done
+  echo "$n" > .devpack1/warp.parts  # gpu_env.sh unpacks warp once all n parts are there
+  for p in .devpack*; do [ "${p#.devpack}" -le "$n" ] || rm -rf "$p"; done
 }
 if [ "${RESPLIT:-0}" = 1 ]; then
   joined=$(mktemp); trap 'rm -f "$joined"' EXIT
-  cat .devpack1/warp.1 .devpack2/warp.2 > "$joined" && split_warp "$joined"
-  du -cb .devpack1/* ; du -cb .devpack2/*; exit 0
+  n=$(cat .devpack1/warp.parts 2>/dev/null || echo 2)
+  for i in $(seq 1 "$n"); do cat ".devpack$i/warp.$i"; done > "$joined" && split_warp "$joined"
+  du -cb .devpack*/*; exit 0
 fi
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
@@ -44,8 +56,8 @@ cp -r .devshared/models "$work/base/devshared/"
 # minutes on 2 cores
 tar cf - -C "$work/base" site devshared | xz -T0 -9e > "$work/base.tar.xz"
 tar cf - -C "$work/warp" site | xz -T0 -9e > "$work/warp.tar.xz"
-rm -rf .devpack1 .devpack2 && mkdir -p .devpack1 .devpack2
+rm -rf .devpack[0-9]* && mkdir -p .devpack1
+grep -qx "/.devpack1/" .git/info/exclude || echo "/.devpack1/" >> .git/info/exclude
 cp "$work/base.tar.xz" .devpack1/
 split_warp "$work/warp.tar.xz"
-for p in .devpack1 .devpack2; do grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude; done
-du -cb .devpack1/* ; du -cb .devpack2/*
+du -cb .devpack*/*

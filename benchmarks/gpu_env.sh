@@ -2,14 +2,14 @@
 # Sourced by the GPU scripts: make mjxfoot importable on the device machine. With the pack of
 # benchmarks/gpu_bundle.sh: each carried part is kept in /tmp/devpack (the machine keeps /tmp
 # while warm); the base (mujoco, mujoco-mjx, the model: the JAX backend) is unpacked into
-# /tmp/pack as soon as it is here, warp once both of its halves are. Else the carried .whl/
-# (no warp) is installed as before.
+# /tmp/pack as soon as it is here, warp once all of its parts are (.devpack1/warp.parts). Else
+# the carried .whl/ (no warp) is installed as before.
 # an active environment that already runs mjxfoot (this repository's .venv) is used as it is
 if [ -n "${VIRTUAL_ENV:-}" ] && python3 -c "import mujoco, mjxfoot" 2>/dev/null; then
   export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1; return 0 2>/dev/null || exit 0
 fi
 mkdir -p /tmp/devpack /tmp/pack
-for f in .devpack1/* .devpack2/*; do
+for f in .devpack[0-9]*/*; do
   [ -f "$f" ] && [ ! -f "/tmp/devpack/${f##*/}" ] && cp "$f" /tmp/devpack/
 done
 python3 - <<'PY' || exit 1
@@ -21,11 +21,12 @@ def unpack(parts, done):
     data = b"".join(open(f"{d}/{p}", "rb").read() for p in parts)
     tarfile.open(fileobj=io.BytesIO(lzma.decompress(data))).extractall("/tmp/pack")
 unpack(["base.tar.xz"], "/tmp/pack/site/mujoco")
-unpack(["warp.1", "warp.2"], "/tmp/pack/site/warp")
+n = int(open(f"{d}/warp.parts").read()) if os.path.exists(f"{d}/warp.parts") else 2
+unpack([f"warp.{i}" for i in range(1, n + 1)], "/tmp/pack/site/warp")
 PY
 if [ -d /tmp/pack/site/mujoco ]; then
   export PYTHONPATH=/tmp/pack/site:$PWD MJXFOOT_MSHUMAN_DIR=/tmp/pack/devshared/models/ms-human-700
-  [ -d /tmp/pack/site/warp ] || echo "gpu_env.sh: the JAX backend only; impl=warp once .devpack2 is carried (while warm)"
+  [ -d /tmp/pack/site/warp ] || echo "gpu_env.sh: the JAX backend only; impl=warp once .devpack2 (and any further part of the pack) is carried, while warm"
 elif [ -d .whl ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
