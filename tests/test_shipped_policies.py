@@ -80,3 +80,25 @@ def test_stage1_at_the_papers_tracking_scale_tracks_closer(model_dir):
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
     assert out["eval/joint_rmse_deg"] < 8.5, out  # 6.80 measured; stage 1 10.6
     assert out["eval/target_rmse_deg"] < 7.5, out  # 6.33 measured; stage 1 9.60
+
+
+STAGE1_KQ2W = "models/policies/stage1_rigid_kq2w.npz"
+
+
+def test_stage1_fine_tuned_for_hip_knee_and_ankle_tracks_them_at_the_target(model_dir):
+    """`stage1_rigid_kq2.npz` fine-tuned on a 2-core CPU (MuJoCo C, 512 worlds) with the MTP
+    joints out of r_q (the clip holds them at 0): it walks as before and tracks hip, knee and ankle
+    at issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk 10 s at 1.286 m/s, 4.91 deg; the claim,
+    4.87 deg over 64 worlds, is docs/results.md's). The bound leaves a tenth of a degree for
+    another CPU's rounding; stage1_rigid_kq2 fails it by more than a degree."""
+    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2W)
+    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2w.config.json").read_text())
+    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    assert saved["env"]["joint_pos_weights"] == ["mtp_angle=0"]
+    assert policy.meta["init_env_steps"] == 97_386_496  # rigid-ppo-v4 and rigid-kq2
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
+                          impl="c")
+    assert out["eval/fall_rate"] <= 0.25, out
+    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    assert out["eval/target_rmse_deg"] < 5.1, out  # 4.91 measured; stage1_rigid_kq2 6.33
