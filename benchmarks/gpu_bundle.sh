@@ -30,7 +30,9 @@ split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full, then a 
   head -c "$first" "$1" > .devpack1/warp.1
   while [ $(( first + (n - 1) * limit )) -lt "$size" ]; do
     n=$((n + 1)); p=.devpack$n; mkdir -p "$p"
-    tail -c +$(( first + (n - 2) * limit + 1 )) "$1" | head -c "$limit" > "$p/warp.$n"
+    # dd, not tail | head: head's early exit would SIGPIPE tail and end the script (pipefail)
+    dd if="$1" of="$p/warp.$n" iflag=skip_bytes,count_bytes skip=$(( first + (n - 2) * limit )) \
+      count="$limit" bs=1M status=none
     grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude
   done
   echo "$n" > .devpack1/warp.parts  # gpu_env.sh unpacks warp once all n parts are there
