@@ -1,5 +1,5 @@
 #!/bin/bash
-# Pack what the GPU machine lacks for the device tool's 64 MiB carry limit, in two parts:
+# Pack what the GPU machine lacks for the device tool's 64 MiB carry limit, in parts:
 #   .devpack1/base.tar.xz  mujoco, mujoco-mjx, trimesh, tqdm, tensorboardX (from .whl/) and the
 #                          MS-Human-700 model (from .devshared/): enough for the JAX backend
 #   .devpack1/warp.1, .devpack2/warp.2, ...  warp-lang 1.18 (impl=warp), one xz stream cut in
