@@ -26,7 +26,7 @@ split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full, then a 
   local first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) )) size n=1 p
   size=$(stat -c %s "$1")
   [ "$first" -gt 0 ] || { echo "no room for warp beside base.tar.xz under the carry limit"; exit 1; }
-  rm -f .devpack*/warp.*
+  rm -f .devpack[0-9]*/warp.*
   head -c "$first" "$1" > .devpack1/warp.1
   while [ $(( first + (n - 1) * limit )) -lt "$size" ]; do
     n=$((n + 1)); p=.devpack$n; mkdir -p "$p"
@@ -36,13 +36,13 @@ split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full, then a 
     grep -qx "/$p/" .git/info/exclude || echo "/$p/" >> .git/info/exclude
   done
   echo "$n" > .devpack1/warp.parts  # gpu_env.sh unpacks warp once all n parts are there
-  for p in .devpack*; do [ "${p#.devpack}" -le "$n" ] || rm -rf "$p"; done
+  for p in .devpack[0-9]*; do [ "${p#.devpack}" -le "$n" ] || rm -rf "$p"; done
 }
 if [ "${RESPLIT:-0}" = 1 ]; then
   joined=$(mktemp); trap 'rm -f "$joined"' EXIT
   n=$(cat .devpack1/warp.parts 2>/dev/null || echo 2)
   for i in $(seq 1 "$n"); do cat ".devpack$i/warp.$i"; done > "$joined" && split_warp "$joined"
-  du -cb .devpack*/*; exit 0
+  du -cb .devpack[0-9]*/*; exit 0
 fi
 work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
 mkdir -p "$work/base/site" "$work/base/devshared" "$work/warp/site"
@@ -62,4 +62,4 @@ rm -rf .devpack[0-9]* && mkdir -p .devpack1
 grep -qx "/.devpack1/" .git/info/exclude || echo "/.devpack1/" >> .git/info/exclude
 cp "$work/base.tar.xz" .devpack1/
 split_warp "$work/warp.tar.xz"
-du -cb .devpack*/*
+du -cb .devpack[0-9]*/*
