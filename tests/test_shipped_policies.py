@@ -102,3 +102,25 @@ def test_stage1_fine_tuned_for_hip_knee_and_ankle_tracks_them_at_the_target(mode
     assert out["eval/fall_rate"] <= 0.25, out
     assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
     assert out["eval/target_rmse_deg"] < 5.1, out  # 4.91 measured; stage1_rigid_kq2 6.33
+
+
+STAGE1_KQ2W3 = "models/policies/stage1_rigid_kq2w3.npz"
+
+
+def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
+    """`stage1_rigid_kq2w.npz` trained on (2-core CPU, MuJoCo C, 512 worlds) with hip flexion,
+    knee and ankle weighted 3 in r_q: it walks as before with margin under issue 7's 5 deg (4
+    worlds, seed 0: 4 of 4 walk 10 s at 1.282 m/s, 4.10 deg; 64 worlds, seed 1: 4.11,
+    docs/results.md). stage1_rigid_kq2w (4.91 here) fails the bound."""
+    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2W3)
+    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2w3.config.json").read_text())
+    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    assert saved["env"]["joint_pos_weights"] == [
+        "mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
+    assert policy.meta["init_env_steps"] == 102_137_856  # v4, kq2 and kq2w's 4.75 M
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
+                          impl="c")
+    assert out["eval/fall_rate"] <= 0.25, out
+    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    assert out["eval/target_rmse_deg"] < 4.5, out  # 4.10 measured; stage1_rigid_kq2w 4.91
