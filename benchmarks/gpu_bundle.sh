@@ -18,10 +18,11 @@
 # parts if it must (two held it up to a tree of about 15 MB, 2026-12-21).
 set -euo pipefail
 # a part's budget: the carry limit (64 MiB) less the working tree (tracked and untracked files
-# that git does not ignore, which travel with every call) and 0.5 MiB to spare for later commits
-# (1 MiB left too little once the tree held 13 MB, 2026-12-19)
+# that git does not ignore, which travel with every call) and SPARE_MIB (default 4) for later
+# commits: 0.5 MiB was used up by one session's figures after a cut for its policy export
+# (2026-12-21), and a larger spare costs nothing while the last part has room
 tree=$(git ls-files -z --cached --others --exclude-standard | du -cb --files0-from=- | tail -1 | cut -f1)
-limit=$(( (64 * 1024 * 1024) - (512 * 1024) - tree ))
+limit=$(( (64 * 1024 * 1024) - (${SPARE_MIB:-4} * 1024 * 1024) - tree ))
 split_warp() {  # $1: warp's one xz stream, cut where .devpack1 is full, then a part a pack
   local first=$(( limit - $(stat -c %s .devpack1/base.tar.xz) )) size n=1 p
   size=$(stat -c %s "$1")
