@@ -41,7 +41,21 @@ def test_stage1_walks_ten_seconds_in_mujoco_c(stage1, model_dir):
     assert out["eval/target_rmse_deg"] < 11.5, out  # hip, knee, ankle: 9.60 measured
 
 
-STAGE2 = "models/policies/stage2_flex.npz"
+def shipped(name, variant):
+    """A shipped export and its config file, which must be the config it was trained with."""
+    policy = NumpyPolicy.load(CHECKOUT / f"models/policies/{name}.npz")
+    saved = json.loads((CHECKOUT / f"models/policies/{name}.config.json").read_text())
+    assert policy.meta["config"] == saved and policy.meta["variant"] == variant
+    return policy, saved
+
+
+def walks_in_mujoco_c(policy, variant, model_dir, max_speed=1.40):
+    """4 worlds, seed 0, 10 s in MuJoCo C: at most one falls, the speed in 1.25 +- 0.15 m/s."""
+    out = evaluate_policy(policy, variant, worlds=4, steps=500, seed=0, model_dir=model_dir,
+                          impl="c")
+    assert out["eval/fall_rate"] <= 0.25, out
+    assert 1.10 <= out["eval/forward_speed"] <= max_speed, out
+    return out
 
 
 def test_stage2_walks_on_the_deformable_feet(model_dir):
@@ -49,40 +63,24 @@ def test_stage2_walks_on_the_deformable_feet(model_dir):
     it, its steps count from stage 1's, and it walks on the deformable feet where stage 1 falls
     (4 worlds, seed 0: 4 of 4 walk 10 s at 1.379 m/s, RMSE 8.92 deg; stage 1 alone: 73.6 control
     steps, all falling)."""
-    policy = NumpyPolicy.load(CHECKOUT / STAGE2)
-    saved = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
-    assert policy.meta["config"] == saved and policy.meta["variant"] == "flex"
+    policy, _ = shipped("stage2_flex", "flex")
     assert policy.meta["init_env_steps"] == 97_386_496  # rigid-ppo-v4 and rigid-kq2
     assert policy.critic_layers and policy.lr_scale is not None
-    out = evaluate_policy(policy, "flex", worlds=4, steps=500, seed=0, model_dir=model_dir,
-                          impl="c")
-    assert out["eval/fall_rate"] <= 0.25, out
-    assert 1.10 <= out["eval/forward_speed"] <= 1.45, out  # 1.379 measured, near the band's edge
+    out = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45)  # 1.379: near the edge
     assert out["eval/joint_rmse_deg"] < 11.0, out  # 8.92 measured; the CPU's interim 15.0
     assert out["eval/target_rmse_deg"] < 9.0, out  # 7.30 measured
-
-
-STAGE1_KQ2 = "models/policies/stage1_rigid_kq2.npz"
 
 
 def test_stage1_at_the_papers_tracking_scale_tracks_closer(model_dir):
     """Stage 1 fine-tuned on the GPU at the paper's tracking scale (k_q = 2 for 0.5): it walks
     as stage 1 does and tracks the clip closer (4 worlds, seed 0: 4 of 4 walk 10 s at 1.301 m/s,
     RMSE 6.80 deg against stage 1's 10.6)."""
-    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2)
-    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2.config.json").read_text())
-    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    policy, saved = shipped("stage1_rigid_kq2", "rigid")
     assert saved["env"]["joint_pos_scale"] == 2.0
     assert policy.meta["init_env_steps"] == 48_103_424  # stage 1's rigid-ppo-v4
-    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
-                          impl="c")
-    assert out["eval/fall_rate"] <= 0.25, out
-    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    out = walks_in_mujoco_c(policy, "rigid", model_dir)
     assert out["eval/joint_rmse_deg"] < 8.5, out  # 6.80 measured; stage 1 10.6
     assert out["eval/target_rmse_deg"] < 7.5, out  # 6.33 measured; stage 1 9.60
-
-
-STAGE1_KQ2W = "models/policies/stage1_rigid_kq2w.npz"
 
 
 def test_stage1_fine_tuned_for_hip_knee_and_ankle_tracks_them_at_the_target(model_dir):
@@ -91,20 +89,12 @@ def test_stage1_fine_tuned_for_hip_knee_and_ankle_tracks_them_at_the_target(mode
     at issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk 10 s at 1.286 m/s, 4.91 deg; the claim,
     4.87 deg over 64 worlds, is docs/results.md's). The bound leaves a tenth of a degree for
     another CPU's rounding; stage1_rigid_kq2 fails it by more than a degree."""
-    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2W)
-    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2w.config.json").read_text())
-    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    policy, saved = shipped("stage1_rigid_kq2w", "rigid")
     assert saved["env"]["joint_pos_weights"] == ["mtp_angle=0"]
     assert policy.meta["init_env_steps"] == 97_386_496  # rigid-ppo-v4 and rigid-kq2
     assert policy.critic_layers and policy.lr_scale is not None
-    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
-                          impl="c")
-    assert out["eval/fall_rate"] <= 0.25, out
-    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    out = walks_in_mujoco_c(policy, "rigid", model_dir)
     assert out["eval/target_rmse_deg"] < 5.1, out  # 4.91 measured; stage1_rigid_kq2 6.33
-
-
-STAGE1_KQ2W3 = "models/policies/stage1_rigid_kq2w3.npz"
 
 
 def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
@@ -112,15 +102,10 @@ def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     knee and ankle weighted 3 in r_q: it walks as before with margin under issue 7's 5 deg (4
     worlds, seed 0: 4 of 4 walk 10 s at 1.282 m/s, 4.10 deg; 64 worlds, seed 1: 4.11,
     docs/results.md). stage1_rigid_kq2w (4.91 here) fails the bound."""
-    policy = NumpyPolicy.load(CHECKOUT / STAGE1_KQ2W3)
-    saved = json.loads((CHECKOUT / "models/policies/stage1_rigid_kq2w3.config.json").read_text())
-    assert policy.meta["config"] == saved and policy.meta["variant"] == "rigid"
+    policy, saved = shipped("stage1_rigid_kq2w3", "rigid")
     assert saved["env"]["joint_pos_weights"] == [
         "mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
     assert policy.meta["init_env_steps"] == 102_137_856  # v4, kq2 and kq2w's 4.75 M
     assert policy.critic_layers and policy.lr_scale is not None
-    out = evaluate_policy(policy, "rigid", worlds=4, steps=500, seed=0, model_dir=model_dir,
-                          impl="c")
-    assert out["eval/fall_rate"] <= 0.25, out
-    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    out = walks_in_mujoco_c(policy, "rigid", model_dir)
     assert out["eval/target_rmse_deg"] < 4.5, out  # 4.10 measured; stage1_rigid_kq2w 4.91
