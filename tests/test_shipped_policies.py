@@ -109,3 +109,17 @@ def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "rigid", model_dir)
     assert out["eval/target_rmse_deg"] < 4.5, out  # 4.10 measured; stage1_rigid_kq2w 4.91
+
+
+def test_stage2_with_hip_knee_and_ankle_weighted_tracks_closer(model_dir):
+    """`stage2_flex.npz` trained on (2-core CPU, MuJoCo C, 512 worlds) with stage 1's r_q weights
+    (MTP out, hip flexion, knee and ankle 3): it walks on the deformable feet as before and tracks
+    hip, knee and ankle closer (4 worlds, seed 0: 4 of 4 walk 10 s at 1.340 m/s, 5.61 deg;
+    64 worlds, seed 1, docs/results.md). stage2_flex (7.30 here) fails the bound."""
+    policy, saved = shipped("stage2_flex_w3", "flex")
+    assert saved["env"]["joint_pos_weights"] == [
+        "mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
+    assert policy.meta["init_env_steps"] == 108_527_616  # v4, kq2 and flex-kq2's 11.1 M
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45)
+    assert out["eval/target_rmse_deg"] < 6.0, out  # 5.61 measured; stage2_flex 7.30
