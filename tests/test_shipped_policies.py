@@ -11,6 +11,9 @@ from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl.evaluate import evaluate_policy
 
 STAGE1 = "models/policies/stage1_rigid.npz"
+# r_q's weights of the fine-tunes that reach the target: the MTP joints out, the target's three
+# joints weighted 3 (docs/environment.md)
+HIP_KNEE_ANKLE_WEIGHTED = ["mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
 
 
 @pytest.fixture(scope="module")
@@ -103,8 +106,7 @@ def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     worlds, seed 0: 4 of 4 walk 10 s at 1.282 m/s, 4.10 deg; 64 worlds, seed 1: 4.11,
     docs/results.md). stage1_rigid_kq2w (4.91 here) fails the bound."""
     policy, saved = shipped("stage1_rigid_kq2w3", "rigid")
-    assert saved["env"]["joint_pos_weights"] == [
-        "mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
+    assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
     assert policy.meta["init_env_steps"] == 102_137_856  # v4, kq2 and kq2w's 4.75 M
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "rigid", model_dir)
@@ -117,8 +119,7 @@ def test_stage2_with_hip_knee_and_ankle_weighted_tracks_closer(model_dir):
     hip, knee and ankle closer (4 worlds, seed 0: 4 of 4 walk 10 s at 1.340 m/s, 5.61 deg;
     64 worlds, seed 1, docs/results.md). stage2_flex (7.30 here) fails the bound."""
     policy, saved = shipped("stage2_flex_w3", "flex")
-    assert saved["env"]["joint_pos_weights"] == [
-        "mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
+    assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
     assert policy.meta["init_env_steps"] == 108_527_616  # v4, kq2 and flex-kq2's 11.1 M
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45)
