@@ -113,14 +113,16 @@ def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     assert out["eval/target_rmse_deg"] < 4.5, out  # 4.10 measured; stage1_rigid_kq2w 4.91
 
 
-def test_stage2_with_hip_knee_and_ankle_weighted_tracks_closer(model_dir):
+def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
     """`stage2_flex.npz` trained on (2-core CPU, MuJoCo C, 512 worlds) with stage 1's r_q weights
-    (MTP out, hip flexion, knee and ankle 3): it walks on the deformable feet as before and tracks
-    hip, knee and ankle closer (4 worlds, seed 0: 4 of 4 walk 10 s at 1.340 m/s, 5.61 deg;
-    64 worlds, seed 1, docs/results.md). stage2_flex (7.30 here) fails the bound."""
-    policy, saved = shipped("stage2_flex_w3", "flex")
+    (MTP out, hip flexion, knee and ankle 3) in two runs, 1.03 M and 0.74 M control steps: it
+    walks on the deformable feet as before, under issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk
+    10 s at 1.338 m/s, 4.75 deg; 64 worlds, seed 1: 4.77, docs/results.md). The first run's
+    export (stage2_flex_w3, 5.61 here) and stage2_flex (7.30) fail the bound."""
+    policy, saved = shipped("stage2_flex_w3b", "flex")
     assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
-    assert policy.meta["init_env_steps"] == 108_527_616  # v4, kq2 and flex-kq2's 11.1 M
+    # v4, kq2, flex-kq2's 11.1 M and flex-w3-cpu's 1.03 M
+    assert policy.meta["init_env_steps"] == 109_559_808
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45)
-    assert out["eval/target_rmse_deg"] < 6.0, out  # 5.61 measured; stage2_flex 7.30
+    assert out["eval/target_rmse_deg"] < 5.0, out  # 4.75 measured; stage2_flex_w3 5.61
