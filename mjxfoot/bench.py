@@ -139,8 +139,9 @@ def env_steps_per_second(variant: str, worlds: int, steps: int = 20, seed: int =
     states = jax.jit(lambda k: wrappers.batch_reset(env, k, worlds))(jax.random.PRNGKey(seed))
     carry, first, elapsed = _timed_twice(run, states, jax.random.PRNGKey(seed + 1))
     resets = float(jnp.sum(carry[0].metrics["perf/nonfinite_resets"]))
-    return {"variant": variant, "impl": impl, "worlds": worlds, "steps": steps,
-            "control_steps_per_s": worlds * steps / elapsed, "compile_s": max(first - elapsed, 0),
+    return {"variant": variant, "impl": impl, "flex_edges": env.config.flex_edges,
+            "worlds": worlds, "steps": steps, "control_steps_per_s": worlds * steps / elapsed,
+            "compile_s": max(first - elapsed, 0),
             "run_s": elapsed, "nonfinite_resets_last_step": resets,
             "peak_memory_bytes": gpu_memory_bytes()}
 
@@ -194,9 +195,9 @@ def train_steps_per_second(variant: str, learner: str, worlds: int, iterations: 
     compile_s, elapsed = _time_iterations(agent.make_iteration(step, donate=True), ts, states,
                                           agent.prefill_iterations, iterations)
     spi = agent.steps_per_iteration
-    return {"variant": variant, "impl": impl, "learner": learner, "worlds": worlds,
-            "preset": preset, "devices": devices, "steps_per_iteration": spi,
-            "iterations": iterations,
+    return {"variant": variant, "impl": impl, "flex_edges": env.config.flex_edges,
+            "learner": learner, "worlds": worlds, "preset": preset, "devices": devices,
+            "steps_per_iteration": spi, "iterations": iterations,
             "train_steps_per_s": spi * iterations / elapsed, "compile_s": compile_s,
             "run_s": elapsed, "peak_memory_bytes": gpu_memory_bytes()}
 
@@ -217,7 +218,8 @@ def sweep_steps_per_second(variant: str, learner: str, members: int, worlds: int
         sweep.batched_iteration(agent, step, donate=True), ts, states,
         agent.prefill_iterations, iterations)
     total = members * agent.steps_per_iteration * iterations / elapsed
-    return {"variant": variant, "impl": impl, "learner": learner, "members": members,
+    return {"variant": variant, "impl": impl, "flex_edges": env.config.flex_edges,
+            "learner": learner, "members": members,
             "worlds": worlds, "preset": preset, "train_steps_per_s": total,
             "per_member_steps_per_s": total / members, "compile_s": compile_s, "run_s": elapsed,
             "peak_memory_bytes": gpu_memory_bytes()}

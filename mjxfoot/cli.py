@@ -286,7 +286,7 @@ def cmd_eval(args) -> dict:
     return {"policy": str(args.policy), **evaluate_policy(policy, args.variant, args.worlds,
                                                           args.steps, args.seed, args.model_dir,
                                                           args.action, args.impl,
-                                                          args.score_clip)}
+                                                          args.score_clip, args.flex_edges)}
 
 
 def cmd_policy_clip(args) -> dict:
@@ -531,6 +531,9 @@ def parser() -> argparse.ArgumentParser:
                    help="also score the joint angles against this clip (.npz), the policy still "
                    "observing its own: stage 2 on stage 1's own kinematics against the clip "
                    "stage 1 tracked")
+    s.add_argument("--flex-edges", choices=("equality", "linear"), default=None,
+                   help="build the flex foot's edges this way (default: the policy's own, "
+                   "env.flex_edges)")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_eval)
     s = sub.add_parser("policy-clip", help="a reference clip from a policy's own rollout "

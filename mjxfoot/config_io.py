@@ -20,7 +20,8 @@ def to_dict(cfg) -> dict:
 
 
 def from_dict(cls, doc: dict, source: str = "config"):
-    """Rebuild a (nested) frozen dataclass; unknown keys are an error, missing keys default."""
+    """Rebuild a (nested) frozen dataclass; unknown keys are an error, missing keys default
+    (to `cls.LEGACY_DEFAULTS` first: what a config saved before the key existed meant)."""
     if not isinstance(doc, dict):
         raise ConfigError(f"{source}: expected a mapping for {cls.__name__}, got {doc!r}")
     hints = typing.get_type_hints(cls)
@@ -30,7 +31,8 @@ def from_dict(cls, doc: dict, source: str = "config"):
         raise ConfigError(f"{source}: unknown {cls.__name__} field(s) {sorted(unknown)}; "
                           f"known: {sorted(names)}")
     kw = {k: _coerce(hints[k], v, f"{source}.{k}") for k, v in doc.items()}
-    return cls(**kw)
+    legacy = {k: v for k, v in getattr(cls, "LEGACY_DEFAULTS", {}).items() if k not in doc}
+    return cls(**legacy, **kw)
 
 
 def _coerce(tp, value, where: str):

@@ -135,6 +135,36 @@ def test_warp_env_agrees_with_the_jax_env_on_a_control_step(env, fns, model_dir)
     np.testing.assert_allclose(theirs.reward, ours.reward, rtol=2e-2)
 
 
+def test_flex_edges_builds_the_foot_the_config_names(model_dir):
+    """`env.flex_edges`: 'linear' (the default) holds each edge on a fixed tendon of its ends'
+    radial DoFs, with the same equality rows as the spatial tendons of 'equality'; a config
+    saved before the field existed reads as 'equality', the foot it trained on; a construction
+    that fails validate-flex is refused by its config key, before any model is built."""
+    import mujoco
+
+    from mjxfoot import config_io
+    from mjxfoot import constants as c
+    from mjxfoot.config_io import ConfigError
+
+    def edge_wraps(config):
+        m = ImitationEnv(config, model_dir=model_dir, mjx_model=False).built.model
+        edges = [i for i in range(m.ntendon) if m.tendon(i).name.startswith(c.EDGE_TENDON)]
+        wraps = {int(t) for i in edges for t in
+                 m.wrap_type[m.tendon_adr[i]:m.tendon_adr[i] + m.tendon_num[i]]}
+        return m, len(edges), wraps
+
+    assert EnvConfig().flex_edges == "linear"
+    assert config_io.from_dict(EnvConfig, {"variant": "flex"}).flex_edges == "equality"
+    assert config_io.from_dict(EnvConfig, {"flex_edges": "linear"}).flex_edges == "linear"
+    spatial, n, spatial_wraps = edge_wraps(EnvConfig.tiny(variant="flex", flex_edges="equality"))
+    linear, n_linear, linear_wraps = edge_wraps(EnvConfig.tiny(variant="flex"))
+    assert n == n_linear > 400 and linear.neq == spatial.neq and linear.nv == spatial.nv
+    assert spatial_wraps == {int(mujoco.mjtWrap.mjWRAP_SITE)}
+    assert linear_wraps == {int(mujoco.mjtWrap.mjWRAP_JOINT)}
+    with pytest.raises(ConfigError, match="env.flex_edges='spring'"):
+        ImitationEnv(EnvConfig.tiny(variant="flex", flex_edges="spring"), model_dir=model_dir)
+
+
 def test_reference_is_grounded_for_each_foot(model_dir):
     """Each clip frame's root height is shifted so the variant's lowest contact point touches
     the floor: the shipped clip floats the rigid model up to ~27 mm in mid-stance and sinks the

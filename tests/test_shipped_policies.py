@@ -52,10 +52,10 @@ def shipped(name, variant):
     return policy, saved
 
 
-def walks_in_mujoco_c(policy, variant, model_dir, max_speed=1.40):
+def walks_in_mujoco_c(policy, variant, model_dir, max_speed=1.40, flex_edges=None):
     """4 worlds, seed 0, 10 s in MuJoCo C: at most one falls, the speed in 1.25 +- 0.15 m/s."""
     out = evaluate_policy(policy, variant, worlds=4, steps=500, seed=0, model_dir=model_dir,
-                          impl="c")
+                          impl="c", flex_edges=flex_edges)
     assert out["eval/fall_rate"] <= 0.25, out
     assert 1.10 <= out["eval/forward_speed"] <= max_speed, out
     return out
@@ -118,11 +118,19 @@ def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     (MTP out, hip flexion, knee and ankle 3) in two runs, 1.03 M and 0.74 M control steps: it
     walks on the deformable feet as before, under issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk
     10 s at 1.338 m/s, 4.75 deg; 64 worlds, seed 1: 4.77, docs/results.md). The first run's
-    export (stage2_flex_w3, 5.61 here) and stage2_flex (7.30) fail the bound."""
+    export (stage2_flex_w3, 5.61 here) and stage2_flex (7.30) fail the bound. Trained on the
+    foot's spatial edge tendons (its config predates `env.flex_edges`), it walks the linear
+    edges, today's default, alike (4 worlds, seed 0: 4.77 deg at 1.336 m/s; 64 worlds, seed 1:
+    4.774 deg against 4.769)."""
     policy, saved = shipped("stage2_flex_w3b", "flex")
     assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
     # v4, kq2, flex-kq2's 11.1 M and flex-w3-cpu's 1.03 M
     assert policy.meta["init_env_steps"] == 109_559_808
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45)
+    assert out["flex_edges"] == "equality"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 5.0, out  # 4.75 measured; stage2_flex_w3 5.61
+    linear = walks_in_mujoco_c(policy, "flex", model_dir, max_speed=1.45, flex_edges="linear")
+    assert linear["flex_edges"] == "linear"
+    assert abs(linear["eval/target_rmse_deg"] - out["eval/target_rmse_deg"]) < 0.1, linear
+

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,6 +26,15 @@ class EnvConfig:
     a host callback; `mjxfoot.model.backend`). The presets take this machine's
     (`backend.default_impl`), as does 'auto' given to `rl.config.resolve` (`--set
     env.impl=auto`)."""
+    flex_edges: str = "linear"
+    """How the `flex` foot holds its edge lengths (`FlexMjxParams.edges`): 'linear' (each edge an
+    equality row on a fixed tendon of its two radial DoFs, its length to first order) or
+    'equality' (the same rows on spatial tendons between the vertex sites, as `build('flex')`
+    and validate-flex default to). Both pass validate-flex (docs/flex_approximation.md); 'linear'
+    steps `flex` 19 % faster in MuJoCo Warp on an H100 and 24-29 % faster in MuJoCo C, and a
+    policy trained on either walks the other alike (docs/benchmarks.md). A config saved before
+    this field existed trained on 'equality' and loads as such (`LEGACY_DEFAULTS`). `rigid`
+    ignores it."""
     clip: str = "models/clips/opensim_walk_cycle.npz"
     """Reference clip (the clip format of mjxfoot.retarget.clip); it loops."""
     ground_reference: bool = True
@@ -62,6 +72,11 @@ class EnvConfig:
     0 = off (the paper's). Standing still passes every other test (docs/training_log.md)."""
     lookahead: tuple[int, ...] = (1, 2, 3)
     """Control steps ahead at which the observation shows the reference."""
+
+    LEGACY_DEFAULTS: ClassVar[dict] = {"flex_edges": "equality"}
+    """What a saved config that lacks a field ran with (`config_io.from_dict`): the field's
+    value before it existed, where that differs from today's default, so a policy or a resumed
+    run keeps the model it trained on."""
 
     @classmethod
     def tiny(cls, **kw) -> EnvConfig:

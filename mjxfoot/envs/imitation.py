@@ -25,6 +25,7 @@ from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
 from mjxfoot.model.build import build, physics_model, to_mjx
 from mjxfoot.model.c_backend import CData, CPhysics
+from mjxfoot.model.foot_params import FlexMjxParams
 from mjxfoot.retarget.clip import load_clip
 
 QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
@@ -57,6 +58,17 @@ def any_fall(causes: dict) -> jnp.ndarray:
     return functools.reduce(operator.or_, causes.values())
 
 
+FLEX_EDGES = ("equality", "linear")  # the constructions that pass validate-flex
+
+
+def flex_params(config: EnvConfig) -> FlexMjxParams:
+    """The `flex` foot's construction that `config` names (`env.flex_edges`)."""
+    if config.flex_edges not in FLEX_EDGES:
+        raise ConfigError(f"env.flex_edges={config.flex_edges!r}: use one of {FLEX_EDGES} "
+                          "(the others fail validate-flex; docs/flex_approximation.md)")
+    return FlexMjxParams(edges=config.flex_edges)
+
+
 def excitation(action, xp=jnp):
     """Env action in [-1, 1] -> muscle excitation (ctrl) in [0, 1]."""
     return xp.clip((action + 1.0) * 0.5, 0.0, 1.0)
@@ -69,7 +81,7 @@ class ImitationEnv:
         """`mjx_model=False` skips the MJX model: the observation and reward code then serves
         MuJoCo C data (`mjxfoot.play`), which is how `flex-native` runs a policy."""
         self.config = config
-        self.built = build(config.variant, model_dir=model_dir)
+        self.built = build(config.variant, model_dir=model_dir, flex=flex_params(config))
         backend.check_impl(config.impl)
         self.c = config.impl == "c" and mjx_model  # MuJoCo C through a host callback
         self.physics = CPhysics(physics_model(self.built), config.substeps) if self.c else None

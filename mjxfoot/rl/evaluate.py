@@ -119,14 +119,15 @@ def survival_interval(survived: int, worlds: int) -> list[float]:
 def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
                     steps: int | None = None, seed: int = 0, model_dir=None,
                     action: str | None = None, impl: str | None = None,
-                    score_clip=None) -> dict:
+                    score_clip=None, flex_edges: str | None = None) -> dict:
     """`mjxfoot eval`: a policy export (no optimizer, no training state) in the batched env of
-    its own config (`variant` overrides the model, `impl` the backend: `policy_env`);
+    its own config (`variant` overrides the model, `impl` the backend, `flex_edges` the flex
+    foot's edges: `policy_env`);
     `action`: mjxfoot.policy.ACTIONS; `score_clip`: a clip to score the joints against too,
     the policy still observing its own (`make_evaluator`)."""
     import time
 
-    env = policy_env(ImitationEnv, policy, variant, model_dir, impl=impl)
+    env = policy_env(ImitationEnv, policy, variant, model_dir, impl=impl, flex_edges=flex_edges)
     env_cfg = env.config
     action = policy.check_action(action)
     score_ref = None if score_clip is None else env.load_reference(score_clip)[0]
@@ -142,7 +143,8 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
     own, *score = [dict(zip(names, map(float, row), strict=True)) for row in per_joint]
     extra = {} if score_ref is None else {"score_clip": str(score_clip),
                                           "score_joint_rmse_deg_per_joint": score[0]}
-    return {"variant": env_cfg.variant, "impl": env_cfg.impl, "worlds": worlds, "action": action,
+    return {"variant": env_cfg.variant, "impl": env_cfg.impl, "flex_edges": env_cfg.flex_edges,
+            "worlds": worlds, "action": action,
             "steps": steps or env_cfg.episode_steps,
             **{k: float(v) for k, v in metrics.items()},
             "survived": survived, "survived_ci95": survival_interval(survived, worlds),
@@ -151,12 +153,13 @@ def evaluate_policy(policy, variant: str | None = None, worlds: int = 64,
 
 
 def policy_env(env_cls, policy, variant: str | None, model_dir=None, impl: str | None = None,
-               **kw):
+               flex_edges: str | None = None, **kw):
     """The env a policy export was trained in (its saved EnvConfig), `variant` swapped in, on
     `impl`: None (or "auto") is this machine's backend (`backend.default_impl`: MuJoCo C on a
     CPU, so a GPU policy is not evaluated with MuJoCo Warp or MJX's JAX backend there, which are
     10 times slower on a CPU); "trained" keeps the policy's own. The policy does not depend on
-    the backend: every backend steps the model as MuJoCo C does (docs/model.md)."""
+    the backend: every backend steps the model as MuJoCo C does (docs/model.md). `flex_edges`
+    (None: the policy's own) builds the flex foot's edges another way (`env.flex_edges`)."""
     import dataclasses
 
     from mjxfoot import config_io
@@ -166,6 +169,8 @@ def policy_env(env_cls, policy, variant: str | None, model_dir=None, impl: str |
     env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
     if variant:
         env_cfg = dataclasses.replace(env_cfg, variant=variant)
+    if flex_edges:
+        env_cfg = dataclasses.replace(env_cfg, flex_edges=flex_edges)
     if impl in (None, "auto"):
         impl = default_impl()
     elif impl == "trained":
