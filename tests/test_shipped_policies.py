@@ -134,3 +134,17 @@ def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     assert linear["flex_edges"] == "linear"
     assert abs(linear["eval/target_rmse_deg"] - out["eval/target_rmse_deg"]) < 0.1, linear
 
+
+def test_stage2_from_the_weighted_stage_1_walks_after_four_million_h100_steps(model_dir):
+    """`stage1_rigid_kq2w3.npz` trained on `flex` on one H100 (PPO paper, 4,096 worlds, r_q
+    weighted as stage 1's, 4.06 M control steps in 285 s of iterations): it walks on the
+    deformable feet (4 worlds, seed 0, MuJoCo C: 4 of 4 walk 10 s at 1.338 m/s, 5.65 deg; 64
+    worlds, seed 1: 60 of 64 at 1.33 m/s, 5.66 deg, docs/results.md)."""
+    policy, saved = shipped("stage2_flex_kq2w3", "flex")
+    assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
+    assert policy.meta["versions"]["device"] == "NVIDIA H100 80GB HBM3"
+    # v4, kq2, kq2w's 4.75 M and kq2w3's 3.11 M
+    assert policy.meta["init_env_steps"] == 105_250_816
+    assert policy.meta["env_steps"] == 4_063_232
+    out = walks_in_mujoco_c(policy, "flex", model_dir)
+    assert out["eval/target_rmse_deg"] < 6.5, out  # 5.66 over 64 worlds; stage2_flex 7.30
