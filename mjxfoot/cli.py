@@ -531,7 +531,9 @@ def parser() -> argparse.ArgumentParser:
                    help="also score the joint angles against this clip (.npz), the policy still "
                    "observing its own: stage 2 on stage 1's own kinematics against the clip "
                    "stage 1 tracked")
-    s.add_argument("--flex-edges", choices=("equality", "linear"), default=None,
+    from mjxfoot.envs.config import FLEX_EDGES  # dataclasses only: the parser stays light
+
+    s.add_argument("--flex-edges", choices=FLEX_EDGES, default=None,
                    help="build the flex foot's edges this way (default: the policy's own, "
                    "env.flex_edges)")
     s.add_argument("--model-dir", default=None)

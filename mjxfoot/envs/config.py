@@ -5,6 +5,10 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
+FLEX_EDGES = ("equality", "linear")
+"""The `flex` foot's edge constructions an env may build: the two that pass validate-flex
+(`FlexMjxParams.edges` has two more, kept for what they measure)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RewardWeights:

@@ -19,7 +19,7 @@ from flax import struct
 from mjxfoot import constants as c
 from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import rewards
-from mjxfoot.envs.config import EnvConfig
+from mjxfoot.envs.config import FLEX_EDGES, EnvConfig
 from mjxfoot.envs.reference import from_clip, ground, lookup, phase
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
@@ -56,9 +56,6 @@ def _subtree_mask(m, root: int):
 def any_fall(causes: dict) -> jnp.ndarray:
     """Fallen: any of ImitationEnv.fall_causes."""
     return functools.reduce(operator.or_, causes.values())
-
-
-FLEX_EDGES = ("equality", "linear")  # the constructions that pass validate-flex
 
 
 def flex_params(config: EnvConfig) -> FlexMjxParams:
