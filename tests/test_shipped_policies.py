@@ -135,16 +135,21 @@ def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(mo
     assert abs(linear["eval/target_rmse_deg"] - out["eval/target_rmse_deg"]) < 0.1, linear
 
 
-def test_stage2_from_the_weighted_stage_1_walks_after_four_million_h100_steps(model_dir):
-    """`stage1_rigid_kq2w3.npz` trained on `flex` on one H100 (PPO paper, 4,096 worlds, r_q
-    weighted as stage 1's, 4.06 M control steps in 285 s of iterations): it walks on the
-    deformable feet (4 worlds, seed 0, MuJoCo C: 4 of 4 walk 10 s at 1.338 m/s, 5.65 deg; 64
-    worlds, seed 1: 60 of 64 at 1.33 m/s, 5.66 deg, docs/results.md)."""
-    policy, saved = shipped("stage2_flex_kq2w3", "flex")
+def test_stage2_from_the_weighted_stage_1_meets_issue_7_on_the_gpu(model_dir):
+    """`stage1_rigid_kq2w3.npz` trained on `flex` on the GPU (PPO paper, 4,096 worlds, r_q
+    weighted as stage 1's): 4.06 M control steps on one H100 (285 s of iterations, the spatial
+    edges, run flex-kq2w3), then 5.77 M on one H200 (314 s, the linear edges, run flex-kq2w3b).
+    It walks on the deformable feet under issue 7's 5 deg (MuJoCo C; 4 worlds, seed 0: 4 of 4
+    walk 10 s at 1.354 m/s, 4.30 deg; 64 worlds, seed 1: 64 of 64 at 1.35 m/s, 4.33 deg,
+    docs/results.md). The first chunk's export (5.66 deg
+    over 64 worlds) and stage2_flex (7.30) fail the bound."""
+    policy, saved = shipped("stage2_flex_kq2w3b", "flex")
     assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
-    assert policy.meta["versions"]["device"] == "NVIDIA H100 80GB HBM3"
-    # v4, kq2, kq2w's 4.75 M and kq2w3's 3.11 M
-    assert policy.meta["init_env_steps"] == 105_250_816
-    assert policy.meta["env_steps"] == 4_063_232
+    assert saved["env"]["flex_edges"] == "linear"
+    assert policy.meta["versions"]["device"] == "NVIDIA H200"
+    # v4, kq2, kq2w's 4.75 M, kq2w3's 3.11 M and flex-kq2w3's 4.06 M on the H100
+    assert policy.meta["init_env_steps"] == 109_314_048
+    assert policy.meta["env_steps"] == 5_767_168
     out = walks_in_mujoco_c(policy, "flex", model_dir)
-    assert out["eval/target_rmse_deg"] < 6.5, out  # 5.66 over 64 worlds; stage2_flex 7.30
+    assert out["flex_edges"] == "linear"  # the foot it trained on
+    assert out["eval/target_rmse_deg"] < 4.8, out  # 4.33 over 64 worlds; stage2_flex_w3b 4.77
