@@ -141,8 +141,8 @@ def test_stage2_from_the_weighted_stage_1_meets_issue_7_on_the_gpu(model_dir):
     edges, run flex-kq2w3), then 5.77 M on one H200 (314 s, the linear edges, run flex-kq2w3b).
     It walks on the deformable feet under issue 7's 5 deg (MuJoCo C; 4 worlds, seed 0: 4 of 4
     walk 10 s at 1.354 m/s, 4.30 deg; 64 worlds, seed 1: 64 of 64 at 1.35 m/s, 4.33 deg,
-    docs/results.md). The first chunk's export (5.66 deg
-    over 64 worlds) and stage2_flex (7.30) fail the bound."""
+    docs/results.md). The first chunk's export (5.66 deg over 64 worlds) and stage2_flex
+    (7.30) fail the bound."""
     policy, saved = shipped("stage2_flex_kq2w3b", "flex")
     assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
     assert saved["env"]["flex_edges"] == "linear"
