@@ -153,3 +153,18 @@ def test_stage2_from_the_weighted_stage_1_meets_issue_7_on_the_gpu(model_dir):
     out = walks_in_mujoco_c(policy, "flex", model_dir)
     assert out["flex_edges"] == "linear"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 4.8, out  # 4.33 over 64 worlds; stage2_flex_w3b 4.77
+
+
+def test_stage2_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
+    """`stage2_flex_kq2w3b.npz` trained on with hip flexion weighted 5 in r_q (2-core CPU, MuJoCo
+    C, 512 worlds x 32, 1.61 M control steps, run flex-hip5b-cpu). MuJoCo C, 4 worlds, seed 0:
+    4 of 4 walk 10 s at 1.355 m/s, 3.82 deg (64 worlds, seed 1: 64 of 64 at 1.35 m/s, 3.76 deg,
+    docs/results.md); its start gives 4.30 here and fails the bound."""
+    policy, saved = shipped("stage2_flex_hip5", "flex")
+    assert saved["env"]["joint_pos_weights"] == [
+        "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
+    assert policy.meta["init_env_steps"] == 115_081_216  # kq2w3b's 109.3 M + its 5.77 M
+    assert policy.meta["env_steps"] == 1_605_632
+    out = walks_in_mujoco_c(policy, "flex", model_dir)
+    assert out["flex_edges"] == "linear"
+    assert out["eval/target_rmse_deg"] < 4.1, out  # 3.82 measured; kq2w3b 4.30
