@@ -86,31 +86,34 @@ def test_stage1_at_the_papers_tracking_scale_tracks_closer(model_dir):
     assert out["eval/target_rmse_deg"] < 7.5, out  # 6.33 measured; stage 1 9.60
 
 
-def test_stage1_fine_tuned_for_hip_knee_and_ankle_tracks_them_at_the_target(model_dir):
-    """`stage1_rigid_kq2.npz` fine-tuned on a 2-core CPU (MuJoCo C, 512 worlds) with the MTP
-    joints out of r_q (the clip holds them at 0): it walks as before and tracks hip, knee and ankle
-    at issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk 10 s at 1.286 m/s, 4.91 deg; the claim,
-    4.87 deg over 64 worlds, is docs/results.md's). The bound leaves a tenth of a degree for
-    another CPU's rounding; stage1_rigid_kq2 fails it by more than a degree."""
-    policy, saved = shipped("stage1_rigid_kq2w", "rigid")
-    assert saved["env"]["joint_pos_weights"] == ["mtp_angle=0"]
-    assert policy.meta["init_env_steps"] == 97_386_496  # rigid-ppo-v4 and rigid-kq2
-    assert policy.critic_layers and policy.lr_scale is not None
-    out = walks_in_mujoco_c(policy, "rigid", model_dir)
-    assert out["eval/target_rmse_deg"] < 5.1, out  # 4.91 measured; stage1_rigid_kq2 6.33
-
-
 def test_stage1_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
-    """`stage1_rigid_kq2w.npz` trained on (2-core CPU, MuJoCo C, 512 worlds) with hip flexion,
-    knee and ankle weighted 3 in r_q: it walks as before with margin under issue 7's 5 deg (4
-    worlds, seed 0: 4 of 4 walk 10 s at 1.282 m/s, 4.10 deg; 64 worlds, seed 1: 4.11,
-    docs/results.md). stage1_rigid_kq2w (4.91 here) fails the bound."""
+    """`stage1_rigid_kq2w.npz` (4.87 deg, since in git history: docs/results.md) trained on
+    (2-core CPU, MuJoCo C, 512 worlds) with hip flexion, knee and ankle weighted 3 in r_q: it
+    walks as before with margin under issue 7's 5 deg (4 worlds, seed 0: 4 of 4 walk 10 s at
+    1.282 m/s, 4.10 deg; 64 worlds, seed 1: 4.11, docs/results.md). stage1_rigid_kq2w (4.91
+    here) fails the bound."""
     policy, saved = shipped("stage1_rigid_kq2w3", "rigid")
     assert saved["env"]["joint_pos_weights"] == HIP_KNEE_ANKLE_WEIGHTED
     assert policy.meta["init_env_steps"] == 102_137_856  # v4, kq2 and kq2w's 4.75 M
     assert policy.critic_layers and policy.lr_scale is not None
     out = walks_in_mujoco_c(policy, "rigid", model_dir)
     assert out["eval/target_rmse_deg"] < 4.5, out  # 4.10 measured; stage1_rigid_kq2w 4.91
+
+
+def test_stage1_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
+    """`stage1_rigid_kq2w3.npz` trained on with hip flexion weighted 5 in r_q (2-core CPU, MuJoCo
+    C, 512 worlds x 32, 2.62 M control steps, run rigid-hip5-cpu): stage 2's hip-5 recipe on the
+    rigid feet. MuJoCo C, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.263 m/s, 3.81 deg (64 worlds,
+    seed 1: 64 of 64 at 1.26 m/s, 3.83 deg, docs/results.md); its start gives 4.10 here and
+    fails the bound."""
+    policy, saved = shipped("stage1_rigid_hip5", "rigid")
+    assert saved["env"]["joint_pos_weights"] == [
+        "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
+    assert policy.meta["init_env_steps"] == 105_250_816  # kq2w3's 102.1 M + its 3.11 M
+    assert policy.meta["env_steps"] == 2_621_440
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = walks_in_mujoco_c(policy, "rigid", model_dir)
+    assert out["eval/target_rmse_deg"] < 3.95, out  # 3.81 measured; kq2w3 4.10
 
 
 def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
