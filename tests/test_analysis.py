@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxfoot.analysis import events, human, signals, stability, strain, tracking
+from mjxfoot.analysis import events, human, loading, signals, stability, strain, tracking
 from mjxfoot.analysis.record import enable_energy
 
 
@@ -40,6 +40,27 @@ def test_gait_events_of_a_scripted_contact_sequence():
     assert events.stance_fraction(ev, 20, 120) == pytest.approx(0.6)
     ramp = events.normalize_cycle(np.arange(400.0), 20, 120)
     np.testing.assert_allclose(ramp, np.linspace(20, 120, 101))
+
+
+def test_stance_peaks_and_loading_rate_of_a_scripted_m_curve():
+    dt, bw = 0.004, 600.0
+    # 0.6 s of stance: a linear rise at 12 BW/s to 1.2 BW in 0.1 s, a valley of 0.8 BW, a
+    # push-off peak of 1.1 BW, off at toe-off; swing before and after.
+    t = np.arange(150) * dt
+    stance = np.interp(t, [0, 0.1, 0.3, 0.5, 0.596], [0, 1.2, 0.8, 1.1, 0.0]) * bw
+    force = np.concatenate([np.zeros(25), stance, np.zeros(25)])
+    ev = events.gait_events(force, dt, bw)
+    strike, off = int(ev.heel_strikes[0]), int(ev.toe_offs[0])
+    out = loading.stance_loads(force, dt, strike, off, bw)
+    assert out["first_peak"] == pytest.approx(1.2 * bw)
+    assert out["second_peak"] == pytest.approx(1.1 * bw, rel=0.01)
+    assert out["loading_rate"] == pytest.approx(12.0, rel=1e-6)  # the ramp's own slope
+    # A rise four times as steep (the same peak reached in a quarter of the time) reads 4x.
+    steep = np.interp(t, [0, 0.025, 0.3, 0.5, 0.596], [0, 1.2, 0.8, 1.1, 0.0]) * bw
+    force = np.concatenate([np.zeros(25), steep, np.zeros(25)])
+    assert loading.stance_loads(force, dt, strike, off, bw)["loading_rate"] == pytest.approx(
+        48.0, rel=1e-6)
+    assert loading.stance_loads(force, dt, strike, strike + 3, bw) is None
 
 
 def test_coefficient_of_variation_and_mean_se_of_known_signals():
@@ -252,6 +273,15 @@ def test_report_builds_from_a_short_rollout(reference_report):
         assert f"]({name})" in text
     saved = json.loads((out / "metrics.json").read_text())
     assert saved["rigid"]["gait_cycles_right"] >= 2
+    for v in ("rigid", "flex"):  # each stance's peaks: above the stance threshold, and no
+        m = saved[v]  # larger than the episodes' largest force (playback's loads are not a gait's)
+        assert m["grf_first_peak_N"]["n"] >= 2, m["grf_first_peak_N"]
+        peak = m["peak_grf_bw"]  # the largest episode's: within n standard errors of the mean
+        largest = peak["mean"] + (peak["se"] or 0.0) * peak["n"] + 1e-9
+        for key in ("grf_first_peak_bw", "grf_second_peak_bw"):
+            assert 0.05 < m[key]["mean"] <= largest, (key, m[key], peak)
+        assert m["loading_rate_bw_per_s"]["mean"] > 1.0, m["loading_rate_bw_per_s"]
+    assert "| loading rate, 20-80 % of the first peak (BW/s) |" in text
     # The reference drives both models the same way; the mesh foot engages more points.
     engaged = {v: saved[v]["contact_points_engaged"]["mean"] for v in ("rigid", "flex")}
     assert engaged["flex"] > 2 * engaged["rigid"]

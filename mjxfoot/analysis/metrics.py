@@ -13,7 +13,7 @@ from scipy.signal import find_peaks
 
 from mjxfoot import constants as c
 from mjxfoot.analysis import events as ev
-from mjxfoot.analysis import signals, stability, tracking
+from mjxfoot.analysis import loading, signals, stability, tracking
 from mjxfoot.analysis.contact import ENGAGED_N, REGION_EDGES, ContactElements
 from mjxfoot.analysis.record import Episode
 from mjxfoot.envs.reference import lookup_many
@@ -69,7 +69,7 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                            "strain", "kinetic", "potential", "speed", "q", "q_ref", "margin")}
     per_ep = {k: [] for k in ("peak_grf", "speed", "speed_cv", "acc", "acc_cv", "engaged",
                               "margin", "inside", "rmse")}
-    durations, stance, toe_off_pct = [], [], []
+    durations, stance, toe_off_pct, loads = [], [], [], []
     for e, sides in zip(episodes, cyc, strict=True):
         com_acc = signals.derivative(e["com_vel"], e.dt)
         z, margins = _zmp_margins(e, com_acc, mass)
@@ -100,6 +100,7 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                                                & (side["events"].toe_offs < b)]
                 if len(offs):
                     toe_off_pct.append(100.0 * (offs[0] - a) / (b - a))
+                    loads.append(loading.stance_loads(e["grf"][:, s], e.dt, a, int(offs[0]), bw))
                 cur["grf"].append(norm(e["grf"][:, s]))
                 for r, name in enumerate(("heel", "midfoot", "forefoot")):
                     cur[name].append(norm(e["region_force"][:, s, r]))
@@ -116,6 +117,7 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                     cur["margin"].append(norm(margins))
     curves = {k: np.array(v) for k, v in cur.items() if v}
     metrics = _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mass)
+    metrics.update(_load_metrics([x for x in loads if x is not None], bw))
     metrics.update(_strain_metrics(curves, elements, toe_off_pct))
     track, track_curves = tracking.analyze(env, episodes)
     if track:
@@ -162,6 +164,18 @@ def _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mas
         m["forefoot_peaks_pct"] = [int(p) for p in peaks]
         m["forefoot_peak_N"] = _stat(curves["forefoot"].max(axis=1), "cycles")
     return m
+
+
+def _load_metrics(loads: list[dict], bw: float) -> dict:
+    """The vertical GRF's stance peaks (N and BW) and loading rate (BW/s), over stances."""
+    def over(key):
+        return np.array([x[key] for x in loads])
+
+    return {"grf_first_peak_N": _stat(over("first_peak"), "stances"),
+            "grf_first_peak_bw": _stat(over("first_peak") / bw, "stances"),
+            "grf_second_peak_N": _stat(over("second_peak"), "stances"),
+            "grf_second_peak_bw": _stat(over("second_peak") / bw, "stances"),
+            "loading_rate_bw_per_s": _stat(over("loading_rate"), "stances")}
 
 
 def _strain_metrics(curves, elements: ContactElements, toe_off_pct) -> dict:
