@@ -268,7 +268,8 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert "Policy: rigid: `reference`, flex: `reference`;" in text
     assert "Against human force plates" in text
     for name in ("grf_heatmap_rigid.png", "contact_map_flex.png", "strain_flex.png",
-                 "joints.png", "tracking.png", "kinetic.png", "zmp_margin.png", "human_grf.png"):
+                 "joints.png", "tracking.png", "kinetic.png", "zmp_margin.png", "human_grf.png",
+                 "stance_grf.png"):
         assert (out / name).stat().st_size > 10_000, name
         assert f"]({name})" in text
     saved = json.loads((out / "metrics.json").read_text())

@@ -72,21 +72,28 @@ def episodes_for(policy, variant: str, engine: str, episodes: int, steps: int | 
                                  progress)
 
 
-def _human(metrics: dict, episodes_by: dict, mot: str, columns, subject_mass) -> tuple:
+def _joined(parts: list[dict]) -> dict:
+    """`human.stance_curves` results of several feet or episodes as one."""
+    return {"curves": np.concatenate([np.zeros((0, 101))] + [p["curves"] for p in parts]),
+            "stance_fraction": np.concatenate([np.zeros(0)]
+                                              + [p["stance_fraction"] for p in parts])}
+
+
+def _sim_stances(metrics: dict, episodes_by: dict) -> dict:
+    """Per variant: both feet's stance curves (body weights) and stance fractions."""
+    out = {}
+    for v, (_, eps) in episodes_by.items():
+        bw = metrics[v]["body_mass_kg"] * 9.81
+        out[v] = _joined([human.stance_curves(e["grf"][:, s], e.dt, bw)
+                          for e in eps for s in (0, 1)])
+    return out
+
+
+def _human(sims: dict, mot: str, columns, subject_mass) -> tuple[dict, dict]:
     plates = human.load_force_plates(mot, columns)
     bw = subject_mass * 9.81 if subject_mass else human.body_weight_from_plates(plates)
-    h = [human.stance_curves(plates.vertical[s], plates.dt, bw) for s in ("r", "l")]
-    h = {"curves": np.concatenate([x["curves"] for x in h]),
-         "stance_fraction": np.concatenate([x["stance_fraction"] for x in h])}
-    sims, out = {}, {}
-    for v, (_, eps) in episodes_by.items():
-        sim_bw = metrics[v]["body_mass_kg"] * 9.81
-        parts = [human.stance_curves(e["grf"][:, s], e.dt, sim_bw) for e in eps for s in (0, 1)]
-        sim = {"curves": np.concatenate([p["curves"] for p in parts]),
-               "stance_fraction": np.concatenate([p["stance_fraction"] for p in parts])}
-        sims[v] = sim["curves"]
-        out[v] = human.compare_stance(sim, h)
-    return out, sims, h["curves"]
+    h = _joined([human.stance_curves(plates.vertical[s], plates.dt, bw) for s in ("r", "l")])
+    return {v: human.compare_stance(sim, h) for v, sim in sims.items()}, h
 
 
 def _figures(out: Path, all_curves: dict, elements_by: dict) -> dict:
@@ -151,9 +158,13 @@ def analyze(policy_path: str, variants: list[str], out_dir: str, episodes: int =
         episodes_by[v] = (env, eps)
         np.savez_compressed(out / f"curves_{v}.npz", **all_curves[v])
     figs = _figures(out, all_curves, elements_by)
+    sims = _sim_stances(metrics, episodes_by)
+    stance_bw = {v: sim["curves"] for v, sim in sims.items()}
+    figs["vertical GRF over stance"] = plots.stance_grf(stance_bw, out / "stance_grf.png")
     if mot:
-        metrics["human"], sims, h = _human(metrics, episodes_by, mot, mot_columns, subject_mass)
-        figs["stance GRF vs force plates"] = plots.stance_vs_human(sims, h, out / "human_grf.png")
+        metrics["human"], h = _human(sims, mot, mot_columns, subject_mass)
+        figs["stance GRF vs force plates"] = plots.stance_grf(stance_bw, out / "human_grf.png",
+                                                              h["curves"])
     if plantar:
         ref = human.load_plantar_summary(plantar)
         for v in variants:

@@ -151,12 +151,16 @@ def zmp_trace(all_curves: dict, path: Path) -> Path:
     return overlay(all_curves, "margin", "ZMP margin (m)", "ZMP to support-polygon edge", path)
 
 
-def stance_vs_human(sim: dict, human: dict, path: Path) -> Path:
-    """Vertical GRF over stance, body weights: simulation(s) against force plates."""
+def stance_grf(sim: dict, path: Path, human: np.ndarray | None = None) -> Path:
+    """Vertical GRF over stance (heel strike to toe-off), body weights, per variant; against
+    force plates where `human` [n, 101] is given."""
     fig, ax = plt.subplots(figsize=(5, 3.2))
     for variant, curves in sim.items():
-        _band(ax, curves, variant, COLORS.get(variant))
-    _band(ax, human, "human", "k")
-    ax.set(xlabel="stance (%)", ylabel="vertical GRF (BW)", title="stance GRF vs force plates")
+        if len(curves):
+            _band(ax, curves, variant, COLORS.get(variant))
+    if human is not None:
+        _band(ax, human, "human", "k")
+    title = "vertical GRF over stance" if human is None else "stance GRF vs force plates"
+    ax.set(xlabel="stance (%)", ylabel="vertical GRF (BW)", title=title)
     _legend(ax)
     return _save(fig, path)
