@@ -14,6 +14,8 @@ STAGE1 = "models/policies/stage1_rigid.npz"
 # r_q's weights of the fine-tunes that reach the target: the MTP joints out, the target's three
 # joints weighted 3 (docs/environment.md)
 HIP_KNEE_ANKLE_WEIGHTED = ["mtp_angle=0", "hip_flexion=3", "knee_angle=3", "ankle_angle=3"]
+# and the closest-tracking pair's, hip flexion weighted 5
+HIP_WEIGHTED_5 = ["mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
 
 
 @pytest.fixture(scope="module")
@@ -107,8 +109,7 @@ def test_stage1_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
     seed 1: 64 of 64 at 1.26 m/s, 3.83 deg, docs/results.md); its start gives 4.10 here and
     fails the bound."""
     policy, saved = shipped("stage1_rigid_hip5", "rigid")
-    assert saved["env"]["joint_pos_weights"] == [
-        "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
+    assert saved["env"]["joint_pos_weights"] == HIP_WEIGHTED_5
     assert policy.meta["init_env_steps"] == 105_250_816  # kq2w3's 102.1 M + its 3.11 M
     assert policy.meta["env_steps"] == 2_621_440
     assert policy.critic_layers and policy.lr_scale is not None
@@ -164,8 +165,7 @@ def test_stage2_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
     4 of 4 walk 10 s at 1.355 m/s, 3.82 deg (64 worlds, seed 1: 64 of 64 at 1.35 m/s, 3.76 deg,
     docs/results.md); its start gives 4.30 here and fails the bound."""
     policy, saved = shipped("stage2_flex_hip5", "flex")
-    assert saved["env"]["joint_pos_weights"] == [
-        "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
+    assert saved["env"]["joint_pos_weights"] == HIP_WEIGHTED_5
     assert policy.meta["init_env_steps"] == 115_081_216  # kq2w3b's 109.3 M + its 5.77 M
     assert policy.meta["env_steps"] == 1_605_632
     out = walks_in_mujoco_c(policy, "flex", model_dir)
