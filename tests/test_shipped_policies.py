@@ -117,6 +117,22 @@ def test_stage1_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
     assert out["eval/target_rmse_deg"] < 3.95, out  # 3.81 measured; kq2w3 4.10
 
 
+def test_stage1_trained_whole_on_one_h100_tracks_closest(model_dir):
+    """Stage 1 from scratch on one H100 in three runs (rigid-h100, rigid-h100-kq2,
+    rigid-h100-hip5: 84.5 M control steps in 1,075 s of iterations, docs/results.md): its steps
+    count from the first two runs', and it walks closer to the clip than any CPU fine-tune.
+    MuJoCo C, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.255 m/s, 2.90 deg (64 worlds, seed 1:
+    64 of 64 at 1.25 m/s, 2.88 deg); stage1_rigid_hip5 gives 3.81 here and fails the bound."""
+    policy, saved = shipped("stage1_rigid_h100", "rigid")
+    assert saved["env"]["joint_pos_weights"] == HIP_WEIGHTED_5
+    assert saved["env"]["joint_pos_scale"] == 2.0
+    assert policy.meta["init_env_steps"] == 26_214_400 + 29_491_200  # A, then B at k_q = 2
+    assert policy.meta["versions"]["device"] == "NVIDIA H100 80GB HBM3"
+    assert policy.critic_layers and policy.lr_scale is not None
+    out = walks_in_mujoco_c(policy, "rigid", model_dir)
+    assert out["eval/target_rmse_deg"] < 3.3, out  # 2.90 measured; stage1_rigid_hip5 3.81
+
+
 def test_stage2_with_hip_knee_and_ankle_weighted_tracks_them_under_the_target(model_dir):
     """`stage2_flex.npz` trained on (2-core CPU, MuJoCo C, 512 worlds) with stage 1's r_q weights
     (MTP out, hip flexion, knee and ankle 3) in two runs, 1.03 M and 0.74 M control steps: it
