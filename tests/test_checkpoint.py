@@ -50,3 +50,25 @@ def test_raw_learner_reads_a_checkpoint_of_another_topology(tmp_path):
                                   np.arange(8.0).reshape(4, 2))
     np.testing.assert_array_equal(raw["actor"]["params"]["log_std"], np.full(3, -1.0))
     assert float(raw["lr_scale"]) == 1.0
+
+
+def test_a_warm_start_reads_a_checkpoint_without_a_false_warning(tmp_path, caplog):
+    """orbax's item reader looks for the step's metadata in the item folder and warns that it is
+    missing on every warm start and resume, about a checkpoint that is whole."""
+    from typing import Any
+
+    import flax.struct
+    import jax.numpy as jnp
+
+    from mjxfoot.rl.checkpoint import DATA_FIELDS
+
+    Data = flax.struct.dataclass(type("Data", (), {
+        "__annotations__": {f: Any for f in DATA_FIELDS}, **{f: None for f in DATA_FIELDS}}))
+    EnvState = flax.struct.dataclass(type("EnvState", (), {"__annotations__": {"data": Any}}))
+    env = EnvState(data=Data(qpos=jnp.zeros((2, 5))))
+    learner = {"actor": {"params": {"kernel": jnp.ones((2, 2))}}, "lr_scale": jnp.ones(())}
+    Checkpointer(tmp_path / "ckpt").save(3, learner, env, {"env_steps": 3}, {"learner": "ppo"})
+    with caplog.at_level("WARNING"):
+        raw = Checkpointer(tmp_path / "ckpt").raw_learner()
+    np.testing.assert_array_equal(raw["actor"]["params"]["kernel"], np.ones((2, 2)))
+    assert not [r for r in caplog.records if "Metadata file" in r.getMessage()], caplog.text

@@ -17,6 +17,8 @@ saved with qpos, qvel and act.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 from pathlib import Path
 
@@ -29,6 +31,27 @@ from mjxfoot.errors import MjxfootError
 DATA_FIELDS = ("qpos", "qvel", "act", "history", "qacc_warmstart", "ctrl", "time", "eq_active",
                "mocap_pos", "mocap_quat", "qfrc_applied", "xfrc_applied", "userdata")
 C_DATA_FIELDS = ("state", "qpos", "qvel", "act")
+
+
+class _NoItemMetadataWarning(logging.Filter):
+    """A step's state item, read on its own (warm starts, resumes across backends), has its
+    metadata in the step folder above it, where the CheckpointManager wrote it; orbax's
+    PyTreeCheckpointer looks in the item's folder and warns of a missing file on every read, a
+    warning about nothing that users took for a broken checkpoint (2026-12-22)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Metadata file does not exist" not in record.getMessage()
+
+
+@contextlib.contextmanager
+def _item_reader():
+    quiet = _NoItemMetadataWarning()
+    logger = logging.getLogger("absl")
+    logger.addFilter(quiet)
+    try:
+        yield ocp.PyTreeCheckpointer()
+    finally:
+        logger.removeFilter(quiet)
 
 
 class CheckpointError(MjxfootError):
@@ -103,8 +126,8 @@ class Checkpointer:
             abstract, restore_args=ocp.checkpoint_utils.construct_restore_args(abstract),
             partial_restore=True)
         try:
-            out = ocp.PyTreeCheckpointer().restore(self.directory / str(step) / "state",
-                                                   args=args)
+            with _item_reader() as reader:
+                out = reader.restore(self.directory / str(step) / "state", args=args)
         except Exception as e:
             raise CheckpointError(
                 f"{self.directory}/{step}: does not fit this run's learner "
@@ -120,11 +143,11 @@ class Checkpointer:
         step = self._step(step)
         path = self.directory / str(step) / "state"
         try:
-            reader = ocp.PyTreeCheckpointer()
-            tree = reader.metadata(path)
-            tree = getattr(tree, "item_metadata", tree)  # orbax 0.12 wraps it in StepMetadata
-            as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
-            out = reader.restore(path, restore_args=as_numpy)
+            with _item_reader() as reader:
+                tree = reader.metadata(path)
+                tree = getattr(tree, "item_metadata", tree)  # orbax 0.12: in StepMetadata
+                as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
+                out = reader.restore(path, restore_args=as_numpy)
         except Exception as e:
             raise CheckpointError(f"{self.directory}/{step}: unreadable checkpoint ({e})") from e
         return out["learner"]
