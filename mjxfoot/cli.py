@@ -263,6 +263,8 @@ def cmd_train(args) -> dict:
         if not args.resume:  # a resumed run keeps its own config.json
             print(f"mjxfoot train: preset {args.preset} ({jax.default_backend()} backend)",
                   file=sys.stderr)
+    if args.recipe not in (None, "none"):
+        return _train_recipe(args)
     run_dir = Path(args.run_dir or f"runs/{args.stage}-{args.learner or 'ppo'}-{args.preset}")
     saved = config_io.load_json(run_dir / "config.json") if args.resume else None
     cfg = resolve(args.preset, args.stage, args.learner, tuple(args.set), saved,
@@ -274,6 +276,27 @@ def cmd_train(args) -> dict:
     return {"run_dir": str(run_dir), "env_steps": run.env_steps,
             "iterations": int(run.ts.iteration), "train_wall_s": round(run.wall_s, 1),
             "policy": str(run_dir / "policy.npz"), "stopped_by": run.stopped_by, "last": metrics}
+
+
+def _train_recipe(args) -> dict:
+    """`mjxfoot train --recipe NAME`: the recipe's chain of runs (mjxfoot.rl.recipe)."""
+    from mjxfoot.config_io import ConfigError
+    from mjxfoot.rl import recipe
+
+    stage = recipe.get(args.recipe).stage
+    if args.stage not in (None, stage):
+        raise ConfigError(f"--recipe {args.recipe} trains stage {stage}, not --stage "
+                          f"{args.stage}")
+    out = recipe.run(args.recipe, args.preset, args.run_dir or f"runs/{args.recipe}-"
+                     f"{args.preset}", learner=args.learner, resume=args.resume,
+                     overrides=tuple(args.set), init_from=args.init_from,
+                     model_dir=args.model_dir, progress=not args.no_progress,
+                     max_iterations=args.max_iterations,
+                     max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+    if not out["finished"]:
+        print(f"mjxfoot train: recipe {args.recipe} stopped with {out['done']} done; the same "
+              "command with --resume goes on", file=sys.stderr)
+    return out
 
 
 def cmd_eval(args) -> dict:
@@ -415,6 +438,8 @@ def cmd_sweep(args) -> dict:
 
 
 def parser() -> argparse.ArgumentParser:
+    from mjxfoot.rl.recipe import RECIPES
+
     p = argparse.ArgumentParser(prog="mjxfoot", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("foot-mesh", help="generate the right and left foot meshes (OBJ)")
@@ -500,7 +525,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--preset", choices=("auto", "tiny", "paper"), default="auto",
                    help="auto: paper on a GPU, tiny on a CPU")
     s.add_argument("--learner", choices=("ppo", "sac"), default=None)
-    s.add_argument("--run-dir", default=None, help="default runs/<stage>-<learner>-<preset>")
+    s.add_argument("--recipe", choices=("none", *RECIPES), default=None,
+                   help="train a shipped policy's chain of runs into --run-dir, each phase from "
+                        "the last (stage1: from scratch, k_q = 2, hip weighted 5; stage2: from "
+                        "--init-from on flex; stage2-scratch); docs/training.md, Recipes")
+    s.add_argument("--run-dir", default=None,
+                   help="default runs/<stage>-<learner>-<preset> (runs/<recipe>-<preset>)")
     s.add_argument("--resume", action="store_true", help="continue the run in --run-dir")
     s.add_argument("--init-from", default=None,
                    help="stage 2: start from this stage-1 run folder's latest checkpoint, or from "

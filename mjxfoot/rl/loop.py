@@ -26,7 +26,7 @@ from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
 from mjxfoot.paths import CHECKOUT
 from mjxfoot.policy import NumpyPolicy
-from mjxfoot.rl import dynsyn, sharding
+from mjxfoot.rl import dynsyn, recipe, sharding
 from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
 from mjxfoot.rl.config import TrainConfig
 from mjxfoot.rl.evaluate import make_evaluator
@@ -111,6 +111,7 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
             model_dir=None) -> Run:
     """Build env and learner, then start fresh, warm-start from `init_from`, or resume."""
     run_dir = Path(run_dir)
+    init_from = recipe.resolve_init(init_from)  # a recipe's folder: its last phase's run
     mesh = sharding.world_mesh(cfg.devices)
     if mesh.devices.size > 1 and cfg.env.impl != "jax":
         why = ("MuJoCo Warp's contact buffer spans the whole batch and cannot be split by world"

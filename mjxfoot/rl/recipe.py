@@ -1,0 +1,196 @@
+"""Recipes: the shipped policies' training as named chains of runs, one command each.
+
+Stage 1 walks closest when it is trained in three runs, each warm-started from the last
+(docs/results.md, "Stage 1 on one H100 alone"): from scratch at a loose tracking scale (k_q = 0.5:
+at the paper's 2 an untrained model earns almost no r_q and never learns to stand), then at the
+paper's k_q = 2, then with hip, knee and ankle weighted in r_q and the MTP joints out of it (the
+clip holds them at 0 and they took 60 % of r_q's error). `mjxfoot train --recipe stage1` runs
+that chain into one folder: a phase's run in `<run-dir>/<phase>`, the last phase's export copied
+to `<run-dir>/policy.npz`, and `recipe.json` recording which phases are done. `--resume`
+continues the phase that was cut and then the rest; `--init-from <run-dir>` of a recipe folder
+warm-starts from its last phase.
+
+A phase's budget and evaluation interval (`Phase.paper`) are the measured runs' and hold for the
+`paper` preset (4,096 worlds); any other preset keeps its own `total_steps`, so `tiny` runs the
+whole chain in minutes on a CPU. `--set` overrides apply to every phase, after the phase's own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import time
+from pathlib import Path
+
+from mjxfoot.config_io import ConfigError, load_json, save_json
+
+RECIPE_FILE = "recipe.json"
+# the env of the from-scratch runs (rigid-ppo-v4's): a loose tracking scale, a tighter fall on
+# tracking error, and a fall for a model left half a metre behind the reference
+SCRATCH_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=0.5", "env.max_tracking_rms=0.4")
+# the warm starts' env: the paper's tracking scale; PPO's step kept in a trust region (a warm
+# start at the fixed rate moved a walking actor by a KL of 1.2 in one iteration, 2026-12-18)
+TRACKING_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=2.0", "env.max_tracking_rms=0.4",
+                "ppo.desired_kl=0.03")
+HIP_WEIGHTED_5 = "env.joint_pos_weights=mtp_angle=0,hip_flexion=5,knee_angle=3,ankle_angle=3"
+
+
+@dataclasses.dataclass(frozen=True)
+class Phase:
+    name: str
+    """The phase's run folder inside the recipe's."""
+    overrides: tuple[str, ...]
+    """`--set` entries of every preset."""
+    paper: tuple[str, ...] = ()
+    """`--set` entries of the `paper` preset alone: the measured run's budget and evaluations."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    stage: str
+    phases: tuple[Phase, ...]
+    needs_init: bool = False
+    """The first phase warm-starts from `--init-from` (stage 2 from stage 1)."""
+
+
+RECIPES = {
+    # stage1_rigid_h100: 84.5 M steps, 1,075 s of iterations on one H100 (2026-12-22)
+    "stage1": Recipe("rigid", (
+        Phase("1-scratch", SCRATCH_ENV, ("total_steps=26214400", "eval_every=50")),
+        Phase("2-kq2", TRACKING_ENV + ("ppo.critic_warmup_iterations=5",),
+              ("total_steps=29491200", "eval_every=25")),
+        Phase("3-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
+              ("total_steps=28835840", "eval_every=25")),
+    )),
+    # flex-kq2w3-h100's run (all three targets after 6.55 M steps, 381 s on one H100) with the
+    # r_q weights stage 1's recipe ends with
+    "stage2": Recipe("flex", (
+        Phase("1-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
+              ("total_steps=10000000", "eval_every=10")),
+    ), needs_init=True),
+    # stage 1's from-scratch run on the deformable feet at stage 2's budget (issue 7's control)
+    "stage2-scratch": Recipe("flex", (
+        Phase("1-scratch", SCRATCH_ENV, ("total_steps=11141120", "eval_every=10")),
+    )),
+}
+
+
+def get(name: str) -> Recipe:
+    if name not in RECIPES:
+        raise ConfigError(f"recipe {name!r}: choose one of {sorted(RECIPES)} (or none)")
+    return RECIPES[name]
+
+
+def phase_overrides(phase: Phase, preset: str, user: tuple[str, ...]) -> tuple[str, ...]:
+    return phase.overrides + (phase.paper if preset == "paper" else ()) + tuple(user)
+
+
+def resolve_init(init_from):
+    """`--init-from` of a recipe's folder is its last phase's run (its folder holds no
+    checkpoints of its own)."""
+    if init_from is None or Path(init_from).suffix == ".npz":
+        return init_from
+    record = Path(init_from) / RECIPE_FILE
+    if not record.exists():
+        return init_from
+    saved = load_json(record)
+    if saved["done"] != saved["phases"]:
+        raise ConfigError(f"--init-from {init_from}: its recipe {saved['recipe']!r} has done "
+                          f"{saved['done']} of {saved['phases']}; finish it first with the same "
+                          "command and --resume")
+    return Path(init_from) / saved["phases"][-1]
+
+
+def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: bool = False,
+        overrides: tuple[str, ...] = (), init_from=None, model_dir=None, progress: bool = True,
+        max_iterations: int | None = None, max_seconds: float | None = None) -> dict:
+    """Train the recipe's phases in order into `run_dir`, each from the last; stop where a phase
+    is cut (`max_seconds`, `max_iterations` of each phase, a signal) so `resume` goes on there."""
+    from mjxfoot.rl import loop
+
+    recipe, run_dir = get(name), Path(run_dir)
+    if learner not in (None, "ppo"):
+        raise ConfigError(f"recipe {name!r} trains with PPO, as its measured runs did; train "
+                          f"{learner} without a recipe (--recipe none)")
+    record = run_dir / RECIPE_FILE
+    state = load_json(record) if record.exists() else None
+    if state is not None and not resume:
+        raise ConfigError(f"{run_dir} already holds a {state['recipe']!r} recipe: pass --resume "
+                          "to continue it, or choose a new --run-dir (nothing was overwritten)")
+    if state is not None and state["recipe"] != name:
+        raise ConfigError(f"--resume: {run_dir} holds the recipe {state['recipe']!r}, not "
+                          f"{name!r}")
+    if state is None:
+        if resume:
+            raise ConfigError(f"--resume: {record} does not exist; start the recipe without "
+                              "--resume")
+        if recipe.needs_init and init_from is None:
+            raise ConfigError(f"recipe {name!r} starts from a stage-1 policy: pass --init-from "
+                              "(a run folder or a policy export, e.g. models/policies/"
+                              "stage1_rigid_h100.npz)")
+        # the preset and start are the recipe's: a resume on another machine keeps them
+        state = {"recipe": name, "preset": preset,
+                 "init_from": None if init_from is None else str(init_from),
+                 "phases": [p.name for p in recipe.phases], "done": []}
+        run_dir.mkdir(parents=True, exist_ok=True)
+        save_json(state, record)
+    start, last, result = time.monotonic(), None, {}
+    previous = resolve_init(state["init_from"])
+    for phase in recipe.phases:
+        folder = run_dir / phase.name
+        if phase.name in state["done"]:
+            previous = folder
+            continue
+        left = None if max_seconds is None else max_seconds - (time.monotonic() - start)
+        if left is not None and left <= 0:
+            break
+        one = _phase_run(phase, state["preset"], recipe.stage, folder, previous, overrides,
+                         model_dir)
+        last = loop.train(one, max_iterations=max_iterations, progress=progress,
+                          max_seconds=left)
+        result[phase.name] = {"env_steps": one.env_steps, "train_wall_s": round(one.wall_s, 1),
+                              "stopped_by": one.stopped_by}
+        if one.stopped_by is not None or int(one.ts.iteration) < one.total_iterations:
+            break  # cut: --resume goes on from this phase's checkpoint
+        state["done"].append(phase.name)
+        save_json(state, record)
+        previous = folder
+    finished = state["done"] == state["phases"]
+    if finished:  # the chain's result where a single run keeps its own
+        shutil.copyfile(run_dir / recipe.phases[-1].name / "policy.npz", run_dir / "policy.npz")
+    return {"recipe": name, "run_dir": str(run_dir), "done": list(state["done"]),
+            "finished": finished, "phases": result,
+            "policy": str(run_dir / "policy.npz") if finished else None, "last": last}
+
+
+def _phase_run(phase: Phase, preset: str, stage: str, folder: Path, previous, overrides,
+               model_dir):
+    """The phase's run, prepared: resumed where it holds a checkpoint (its config.json keeps the
+    phase's settings, so only resumable `--set` entries pass), else warm-started from the
+    phase before it (or the recipe's --init-from)."""
+    from mjxfoot import config_io
+    from mjxfoot.rl import loop
+    from mjxfoot.rl.config import resolve
+
+    if _has_checkpoint(folder):
+        resumable = tuple(o for o in overrides if _key(o) in loop.RESUMABLE_OVERRIDES)
+        cfg = resolve(preset, stage, "ppo", resumable, load_json(folder / "config.json"),
+                      loop.RESUMABLE_OVERRIDES)
+        for o in overrides:  # the command that started the recipe, repeated, resumes it
+            if o not in resumable and config_io.override(cfg, o) != cfg:
+                raise ConfigError(f"--resume: override {o!r} would change {folder}'s run; only "
+                                  f"{loop.RESUMABLE_OVERRIDES} may change when resuming")
+        return loop.prepare(cfg, folder, resume=True, model_dir=model_dir)
+    cfg = resolve(preset, stage, "ppo", phase_overrides(phase, preset, overrides))
+    return loop.prepare(cfg, folder, init_from=previous, model_dir=model_dir)
+
+
+def _key(override: str) -> str:
+    return override.split("=", 1)[0].strip()
+
+
+def _has_checkpoint(folder: Path) -> bool:
+    from mjxfoot.rl.checkpoint import Checkpointer
+
+    ckpt = folder / "checkpoints"
+    return ckpt.exists() and Checkpointer(ckpt).latest_step() is not None

@@ -1,0 +1,118 @@
+"""Recipes (mjxfoot/rl/recipe.py): a shipped policy's chain of runs in one command. The stage-1
+recipe at the paper preset is the shipped stage1_rigid_h100's config; in tiny runs its three
+phases chain their warm starts, a cut recipe resumes where it stopped, and bad input is refused
+without touching a run."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mjxfoot import cli, config_io
+from mjxfoot.config_io import ConfigError
+from mjxfoot.paths import CHECKOUT
+from mjxfoot.policy import NumpyPolicy
+from mjxfoot.rl import recipe
+from mjxfoot.rl.config import resolve
+
+# 2 iterations of 4 worlds x 4 steps a phase, MuJoCo C (tiny's backend on a CPU), no evaluation
+TINY = ("ppo.worlds=4", "ppo.unroll=4", "ppo.epochs=1", "ppo.minibatches=2", "total_steps=32",
+        "eval_worlds=0")
+
+
+def _train(run_dir, *extra, resume=False, name="stage1"):
+    argv = ["train", "--recipe", name, "--preset", "tiny", "--run-dir", str(run_dir),
+            "--no-progress", *[a for o in TINY for a in ("--set", o)], *extra]
+    args = cli.parser().parse_args(argv + (["--resume"] if resume else []))
+    return args.fn(args)
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    """The stage-1 recipe cut after its first iteration, then resumed to its end."""
+    run_dir = tmp_path_factory.mktemp("recipe") / "rigid"
+    cut = _train(run_dir, "--max-iterations", "1")
+    whole = _train(run_dir, resume=True)
+    return run_dir, cut, whole
+
+
+def test_the_stage1_recipe_is_the_shipped_h100_policys_config():
+    """Its last phase at the paper preset resolves to stage1_rigid_h100's env and PPO settings,
+    and its three budgets add up to that policy's 84.5 M steps, in whole PPO iterations."""
+    phases = recipe.RECIPES["stage1"].phases
+    cfgs = [resolve("paper", "rigid", "ppo", recipe.phase_overrides(p, "paper", ()))
+            for p in phases]
+    shipped = json.loads((CHECKOUT / "models/policies/stage1_rigid_h100.config.json").read_text())
+    last = json.loads(json.dumps(config_io.to_dict(cfgs[-1])))
+    assert {**last["env"], "impl": None} == {**shipped["env"], "impl": None}
+    assert last["ppo"] == shipped["ppo"]
+    policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid_h100.npz")
+    assert sum(c.total_steps for c in cfgs) == (policy.meta["init_env_steps"]
+                                                + policy.meta["env_steps"])
+    batch = cfgs[0].ppo.worlds * cfgs[0].ppo.unroll
+    assert all(c.total_steps % batch == 0 for c in cfgs)
+    assert [c.env.joint_pos_scale for c in cfgs] == [0.5, 2.0, 2.0]
+    # a preset other than paper keeps its own budget: tiny runs the chain in minutes
+    tiny = resolve("tiny", "rigid", "ppo", recipe.phase_overrides(phases[0], "tiny", ()))
+    assert tiny.total_steps == resolve("tiny", "rigid", "ppo").total_steps
+
+
+def test_a_cut_recipe_resumes_where_it_stopped(chain):
+    run_dir, cut, whole = chain
+    assert not cut["finished"] and cut["done"] == [] and cut["policy"] is None
+    assert cut["phases"]["1-scratch"]["env_steps"] == 16  # one of its two iterations
+    assert whole["finished"] and whole["done"] == ["1-scratch", "2-kq2", "3-hip5"]
+    assert whole["phases"]["1-scratch"]["env_steps"] == 32  # resumed, not restarted
+    rows = [json.loads(r) for r in (run_dir / "1-scratch/metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows if "train/reward_per_step" in r] == [16, 32]
+
+
+def test_each_phase_starts_from_the_last_with_its_own_settings(chain):
+    run_dir, _, _ = chain
+    cfgs = [json.loads((run_dir / p / "config.json").read_text())
+            for p in ("1-scratch", "2-kq2", "3-hip5")]
+    assert [c["env"]["joint_pos_scale"] for c in cfgs] == [0.5, 2.0, 2.0]
+    assert [c["ppo"]["critic_warmup_iterations"] for c in cfgs] == [0, 5, 3]
+    assert cfgs[2]["env"]["joint_pos_weights"] == [
+        "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
+    assert all(c["ppo"]["worlds"] == 4 and c["total_steps"] == 32 for c in cfgs)  # --set: all
+    exports = [NumpyPolicy.load(run_dir / p / "policy.npz") for p in ("1-scratch", "2-kq2",
+                                                                        "3-hip5")]
+    assert [e.meta["init_env_steps"] for e in exports] == [0, 32, 64]
+    assert (run_dir / "policy.npz").read_bytes() == (run_dir / "3-hip5/policy.npz").read_bytes()
+    assert recipe.resolve_init(run_dir) == run_dir / "3-hip5"  # --init-from the recipe folder
+
+
+def test_a_finished_recipe_resumed_trains_nothing_more(chain):
+    run_dir, _, _ = chain
+    before = (run_dir / "policy.npz").read_bytes()
+    again = _train(run_dir, resume=True)
+    assert again["finished"] and again["phases"] == {}
+    assert (run_dir / "policy.npz").read_bytes() == before
+
+
+def test_bad_recipe_input_is_refused_and_nothing_is_overwritten(chain, tmp_path):
+    run_dir, _, _ = chain
+    record = (run_dir / recipe.RECIPE_FILE).read_text()
+    with pytest.raises(ConfigError, match="--resume"):
+        _train(run_dir)  # a recipe folder again, without --resume
+    with pytest.raises(ConfigError, match="stage2"):
+        _train(run_dir, resume=True, name="stage2")
+    with pytest.raises(ConfigError, match="--init-from"):
+        _train(tmp_path / "flex", name="stage2")
+    with pytest.raises(ConfigError, match="PPO"):
+        _train(tmp_path / "sac", "--learner", "sac")
+    with pytest.raises(ConfigError, match="does not exist"):
+        _train(tmp_path / "none", resume=True)
+    with pytest.raises(ConfigError, match="stage rigid"):
+        _train(tmp_path / "flexstage", "--stage", "flex")
+    assert (run_dir / recipe.RECIPE_FILE).read_text() == record
+
+
+def test_a_cut_phase_refuses_a_changed_run_but_takes_the_same_command(chain, tmp_path):
+    run_dir = tmp_path / "cut"
+    _train(run_dir, "--max-iterations", "1")
+    with pytest.raises(ConfigError, match="would change"):
+        _train(run_dir, "--set", "ppo.epochs=2", "--max-iterations", "1", resume=True)
+    with pytest.raises(ConfigError, match="finish it first"):
+        recipe.resolve_init(Path(run_dir))
