@@ -10,6 +10,11 @@ PRESET ?= auto
 LEARNER ?= ppo
 RUNS ?= runs
 ARGS ?=
+# Each target trains a recipe (mjxfoot/rl/recipe.py, docs/training.md): the shipped policy's chain
+# of runs, each phase from the last; at PRESET paper with the measured runs' budgets (stage 1 on
+# one H100: 84.5 M steps, 18 minutes to the targets), at tiny with tiny's own. RECIPE=none trains
+# one run of the preset and ARGS alone (SAC: RECIPE=none LEARNER=sac).
+RECIPE ?=
 # Stage 2 starts from INIT: the stage-1 run folder, or a policy export such as
 # models/policies/stage1_rigid.npz (add ARGS="--set ppo.critic_warmup_iterations=5": it has no critic;
 # its networks are the paper preset's: PRESET=paper, or --set ppo.actor_hidden=512,256,256)
@@ -45,16 +50,16 @@ bench:
 	$(BIN)/mjxfoot bench --out out/bench.json
 
 train-rigid:
-	$(BIN)/mjxfoot train --stage rigid --preset $(PRESET) --learner $(LEARNER) \
-		--run-dir $(RUNS)/rigid $(ARGS)
+	$(BIN)/mjxfoot train --stage rigid --recipe $(or $(RECIPE),stage1) --preset $(PRESET) \
+		--learner $(LEARNER) --run-dir $(RUNS)/rigid $(ARGS)
 
 train-flex:
-	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
-		--run-dir $(RUNS)/flex --init-from $(INIT) $(ARGS)
+	$(BIN)/mjxfoot train --stage flex --recipe $(or $(RECIPE),stage2) --preset $(PRESET) \
+		--learner $(LEARNER) --run-dir $(RUNS)/flex --init-from $(INIT) $(ARGS)
 
 train-flex-scratch:
-	$(BIN)/mjxfoot train --stage flex --preset $(PRESET) --learner $(LEARNER) \
-		--run-dir $(RUNS)/flex-scratch $(ARGS)
+	$(BIN)/mjxfoot train --stage flex --recipe $(or $(RECIPE),stage2-scratch) --preset $(PRESET) \
+		--learner $(LEARNER) --run-dir $(RUNS)/flex-scratch $(ARGS)
 
 analyze:
 	$(BIN)/mjxfoot analyze --policy $(POLICY) --variant $(VARIANTS) --out-dir out/analysis $(ARGS)
