@@ -15,7 +15,9 @@
 # (every CKPT_S seconds, default 120), so a call killed at its limit still brings the last one
 # back. One run at a time: two runs on one H200 each got half the steps/s of one (2026-12-16).
 # NEW passes flags to a new run only (e.g. "--set env.clip=models/clips/rigid_policy.npz"), EXTRA
-# to every chunk (resumable overrides: eval_every, total_steps, ...).
+# to every chunk (resumable overrides: eval_every, total_steps, ...). RECIPE=stage1|stage2|...
+# trains a recipe (docs/training.md, Recipes) instead: its phases are folders of /tmp/runs/NAME,
+# a chunk resumes the recipe, and NEW is not needed (the recipe sets each phase's env).
 set -uo pipefail
 source benchmarks/gpu_env.sh
 OUT=${OUT:-/tmp/out}; NAME=${NAME:?}; STAGE=${STAGE:-rigid}; LEARNER=${LEARNER:-ppo}
@@ -25,8 +27,14 @@ mkdir -p /tmp/runs
 minutes() { python3 -c "print(round(max(1.0, min(${MINUTES:-60}, (${CALL_S:-570} - $SECONDS - ${MARGIN_S:-120}) / 60)), 2))"; }
 args=(--stage "$STAGE" --learner "$LEARNER" --preset "${PRESET:-paper}" --run-dir "/tmp/runs/$NAME"
       --no-progress --set keep_checkpoints=1 --set "checkpoint_every_s=${CKPT_S:-120}")
+[ -n "${RECIPE:-}" ] && args+=(--recipe "$RECIPE")
 # a warm machine still holds a run's last chunk (at least as new as any carried copy)
-held() { ls "/tmp/runs/$1/checkpoints" 2>/dev/null | grep -qx "[0-9]*"; }
+held() { [ -f "/tmp/runs/$1/recipe.json" ] || ls "/tmp/runs/$1/checkpoints" 2>/dev/null | grep -qx "[0-9]*"; }
+# the newest checkpoint of the run (or of any phase of a recipe's), as "phase/step"
+newest() {
+  find "/tmp/runs/$NAME" -maxdepth 3 -regextype posix-extended -regex ".*/checkpoints/[0-9]+" \
+    -printf "%T@ %P\n" 2>/dev/null | sort -n | tail -1 | cut -d" " -f2
+}
 if held "$NAME"; then
   args+=(--resume)
 elif [ -f ".devruns/$NAME.tar.gz" ]; then
@@ -50,7 +58,7 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee -a "$OUT/tr
 # (PYTHONFAULTHANDLER: SIGABRT) into the log and retry once on a fresh cache. FIRST_S defaults to
 # 240 s for rigid and 480 s for flex: on a fresh machine Warp builds flex's CUDA kernels before the
 # first iteration, and its tiled Cholesky for 170 DoFs alone took over 125 s (2026-12-16).
-lines() { cat "/tmp/runs/$NAME/metrics.jsonl" 2>/dev/null | wc -l; }
+lines() { cat "/tmp/runs/$NAME/metrics.jsonl" "/tmp/runs/$NAME"/*/metrics.jsonl 2>/dev/null | wc -l; }
 # The run as it stands into $OUT/NAME/NAME.tgz.0, .1, ... (a checkpoint of 4,096 worlds is over
 # the 16 MiB a returned file may hold; here: cat NAME/NAME.tgz.* > .devruns/NAME.tar.gz). Written
 # aside, then swapped in, so a kill mid-pack leaves the last complete one.
@@ -59,7 +67,20 @@ pack() {
   tar czf - --exclude tensorboard -C /tmp/runs "$NAME" 2>/dev/null |
     split -b 15m -d -a 1 - "$OUT/.new_$NAME/$NAME.tgz." &&
     { rm -rf "$OUT/$NAME"; mv "$OUT/.new_$NAME" "$OUT/$NAME"; }
-  cp "/tmp/runs/$NAME/metrics.jsonl" "$OUT/metrics_$NAME.jsonl" 2>/dev/null
+  # a recipe's phases' metrics in one file, each row with its phase
+  python3 - "$NAME" "$OUT/metrics_$NAME.jsonl" <<'PY' 2>/dev/null
+import json, pathlib, sys
+run = pathlib.Path("/tmp/runs") / sys.argv[1]
+files = [run / "metrics.jsonl"] if (run / "metrics.jsonl").exists() else sorted(
+    run.glob("*/metrics.jsonl"))
+with open(sys.argv[2], "w") as out:
+    for f in files:
+        for line in f.read_text().splitlines():
+            row = json.loads(line)
+            if f.parent != run:
+                row["phase"] = f.parent.name
+            out.write(json.dumps(row) + "\n")
+PY
 }
 # re-pack whenever the newest checkpoint changes, until told to stop (it finishes a pack first)
 stop=/tmp/packer_stop_$$
@@ -67,7 +88,7 @@ packer() {
   local seen="" now
   while [ ! -f "$stop" ]; do
     sleep 5
-    now=$(ls "/tmp/runs/$NAME/checkpoints" 2>/dev/null | grep -x "[0-9]*" | sort -n | tail -1)
+    now=$(newest)
     [ -n "$now" ] && [ "$now" != "$seen" ] && sleep 5 && pack && seen=$now
   done
 }
@@ -95,7 +116,10 @@ fi
 touch "$stop"; wait $packer_pid; rm -f "$stop"
 echo "train rc=$rc"; tail -c 2000 "$OUT/train_$NAME.log"
 pack
-cp "/tmp/runs/$NAME/policy.npz" "$OUT/policy_$NAME.npz" 2>/dev/null
+# a recipe's policy.npz once it is finished, else its newest phase's
+policy=/tmp/runs/$NAME/policy.npz
+[ -f "$policy" ] || policy=$(ls -t /tmp/runs/"$NAME"/*/policy.npz 2>/dev/null | head -1)
+[ -n "$policy" ] && cp "$policy" "$OUT/policy_$NAME.npz"
 ls -la "$OUT"
 n=$(find "$OUT" -type f -not -path "*/.new_*" | wc -l)
 [ "$n" -le 8 ] || echo "gpu_train.sh: WARNING: $n files under \$OUT, the device tool returns 8: the pack's parts come last and are left out; write less beside the chunk"
