@@ -352,12 +352,14 @@ def cmd_lift_clip(args) -> dict:
 
 
 def cmd_curves(args) -> dict:
-    from mjxfoot.rl.curves import last_eval, load_run, plot_curves
+    from mjxfoot.rl.curves import last_eval, load_runs, plot_curves
 
     labels = args.labels.split(",") if args.labels else [Path(r).name for r in args.runs]
     if len(labels) != len(args.runs):
         raise ValueError(f"--labels: {len(labels)} labels for {len(args.runs)} runs")
-    runs = {label: load_run(r) for label, r in zip(labels, args.runs, strict=True)}
+    runs = {}  # a recipe's folder gives one line per phase
+    for label, r in zip(labels, args.runs, strict=True):
+        runs |= load_runs(r, label)
     path = plot_curves(runs, args.png)
     return {"png": str(path), **{label: last_eval(rows) for label, rows in runs.items()}}
 

@@ -12,7 +12,7 @@ from mjxfoot import cli, config_io
 from mjxfoot.config_io import ConfigError
 from mjxfoot.paths import CHECKOUT
 from mjxfoot.policy import NumpyPolicy
-from mjxfoot.rl import recipe
+from mjxfoot.rl import curves, recipe
 from mjxfoot.rl.config import resolve
 
 # 2 iterations of 4 worlds x 4 steps a phase, MuJoCo C (tiny's backend on a CPU), no evaluation
@@ -116,3 +116,15 @@ def test_a_cut_phase_refuses_a_changed_run_but_takes_the_same_command(chain, tmp
         _train(run_dir, "--set", "ppo.epochs=2", "--max-iterations", "1", resume=True)
     with pytest.raises(ConfigError, match="finish it first"):
         recipe.resolve_init(Path(run_dir))
+
+
+def test_curves_of_a_recipe_folder_read_as_one_chain(chain, tmp_path):
+    run_dir, _, _ = chain
+    args = cli.parser().parse_args(["curves", str(run_dir), "--png", str(tmp_path / "c.png")])
+    out = args.fn(args)
+    assert (tmp_path / "c.png").stat().st_size > 10_000
+    assert [k for k in out if k != "png"] == ["rigid 1-scratch", "rigid 2-kq2", "rigid 3-hip5"]
+    runs = curves.load_runs(run_dir, "rigid")
+    steps = [[r["env_steps"] for r in rows if "train/reward_per_step" in r]
+             for rows in runs.values()]
+    assert steps == [[16, 32], [48, 64], [80, 96]]  # each phase counted on from the last

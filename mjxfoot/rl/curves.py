@@ -45,6 +45,29 @@ def load_run(run: str | os.PathLike) -> list[dict]:
         raise MjxfootError(f"{path}: a line is not JSON ({err})") from err
 
 
+def load_runs(run: str | os.PathLike, label: str) -> dict[str, list[dict]]:
+    """label -> rows of a run; of a recipe's folder (`mjxfoot train --recipe`), one entry per
+    phase ("label phase") with its steps counted on from the phases before it, so the chain
+    reads as one curve."""
+    from mjxfoot.rl.recipe import RECIPE_FILE
+
+    path = Path(run)
+    if not (path / RECIPE_FILE).is_file():
+        return {label: load_run(run)}
+    from mjxfoot.config_io import load_json
+
+    out, offset = {}, 0
+    for phase in load_json(path / RECIPE_FILE)["phases"]:
+        if not (path / phase / "metrics.jsonl").is_file():
+            break  # not started yet
+        rows = [{**r, "env_steps": r["env_steps"] + offset} for r in load_run(path / phase)]
+        out[f"{label} {phase}"] = rows
+        offset = max((r["env_steps"] for r in rows), default=offset)
+    if not out:
+        raise MjxfootError(f"{run}: its recipe has no phase with a metrics.jsonl yet")
+    return out
+
+
 def series(rows: list[dict], metric: str) -> tuple[np.ndarray, np.ndarray]:
     """(env steps, values) of the rows that carry `metric` (or, for EPISODE_STEPS, the rows
     from which it is derived)."""
