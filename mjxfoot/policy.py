@@ -153,6 +153,11 @@ class NumpyPolicy:
         anywhere (a notebook, another folder)."""
         path = in_checkout(path)
         if path.is_dir():
+            if (path / "recipe.json").is_file() and not (path / "policy.npz").is_file():
+                raise PolicyFormatError(
+                    f"{path}: a recipe's folder gets its policy.npz once its last phase is done "
+                    "(the same `mjxfoot train --recipe` command with --resume finishes it); "
+                    f"each phase's export so far is {path}/<phase>/policy.npz")
             path = path / "policy.npz"
         try:
             with np.load(path, allow_pickle=False) as z:

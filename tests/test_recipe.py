@@ -11,7 +11,7 @@ import pytest
 from mjxfoot import cli, config_io
 from mjxfoot.config_io import ConfigError
 from mjxfoot.paths import CHECKOUT
-from mjxfoot.policy import NumpyPolicy
+from mjxfoot.policy import NumpyPolicy, PolicyFormatError
 from mjxfoot.rl import curves, recipe
 from mjxfoot.rl.config import resolve
 
@@ -128,3 +128,10 @@ def test_curves_of_a_recipe_folder_read_as_one_chain(chain, tmp_path):
     steps = [[r["env_steps"] for r in rows if "train/reward_per_step" in r]
              for rows in runs.values()]
     assert steps == [[16, 32], [48, 64], [80, 96]]  # each phase counted on from the last
+
+
+def test_an_unfinished_recipe_folder_names_its_phases_exports(chain, tmp_path):
+    run_dir = tmp_path / "cut"
+    _train(run_dir, "--max-iterations", "1")
+    with pytest.raises(PolicyFormatError, match="phase"):
+        NumpyPolicy.load(run_dir)
