@@ -153,7 +153,9 @@ class NumpyPolicy:
         anywhere (a notebook, another folder)."""
         path = in_checkout(path)
         if path.is_dir():
-            if (path / "recipe.json").is_file() and not (path / "policy.npz").is_file():
+            from mjxfoot.rl.recipe import RECIPE_FILE
+
+            if (path / RECIPE_FILE).is_file() and not (path / "policy.npz").is_file():
                 raise PolicyFormatError(
                     f"{path}: a recipe's folder gets its policy.npz once its last phase is done "
                     "(the same `mjxfoot train --recipe` command with --resume finishes it); "

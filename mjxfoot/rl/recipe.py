@@ -1,10 +1,11 @@
 """Recipes: the shipped policies' training as named chains of runs, one command each.
 
-Stage 1 walks closest when it is trained in three runs, each warm-started from the last
-(docs/results.md, "Stage 1 on one H100 alone"): from scratch at a loose tracking scale (k_q = 0.5:
-at the paper's 2 an untrained model earns almost no r_q and never learns to stand), then at the
-paper's k_q = 2, then with hip, knee and ankle weighted in r_q and the MTP joints out of it (the
-clip holds them at 0 and they took 60 % of r_q's error). `mjxfoot train --recipe stage1` runs
+The closest-tracking stage 1, `stage1_rigid_h100`, was trained in three runs, each warm-started
+from the last (docs/results.md, "Stage 1 on one H100 alone"). First from scratch at a loose
+tracking scale, k_q = 0.5: at the paper's 2, r_q pays 0.001 of its 1 at an early policy's 13-36
+deg errors and so carries next to no gradient (docs/training_log.md, 2026-12-16). Then at the
+paper's k_q = 2. Then with hip, knee and ankle weighted in r_q and the MTP joints out of it: the
+clip holds them at 0, and they took 60 % of r_q's error. `mjxfoot train --recipe stage1` runs
 that chain into one folder: a phase's run in `<run-dir>/<phase>`, the last phase's export copied
 to `<run-dir>/policy.npz`, and `recipe.json` recording which phases are done. `--resume`
 continues the phase that was cut and then the rest; `--init-from <run-dir>` of a recipe folder
