@@ -60,6 +60,11 @@ def _coerce(tp, value, where: str):
     return value
 
 
+def override_key(assignment: str) -> str:
+    """The field an `--set` assignment `key=value` names."""
+    return assignment.split("=", 1)[0].strip()
+
+
 def override(cfg, assignment: str):
     """Apply one `section.field=value` override to a frozen dataclass tree."""
     if "=" not in assignment:

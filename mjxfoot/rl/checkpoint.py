@@ -54,6 +54,11 @@ def _item_reader():
         logger.removeFilter(quiet)
 
 
+def has_checkpoint(directory: str | os.PathLike) -> bool:
+    """`directory` (a run's checkpoints/) holds at least one complete checkpoint."""
+    return Path(directory).exists() and Checkpointer(directory).latest_step() is not None
+
+
 class CheckpointError(MjxfootError):
     """A checkpoint that is missing, unreadable or does not fit the run."""
 

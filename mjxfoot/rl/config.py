@@ -83,7 +83,7 @@ def resolve(preset: str = "paper", variant: str | None = None, learner: str | No
     if saved is not None:
         cfg = config_io.from_dict(TrainConfig, saved, "config.json")
         for o in overrides:
-            if o.split("=", 1)[0].strip() not in resumable:
+            if config_io.override_key(o) not in resumable:
                 raise config_io.ConfigError(
                     f"--resume: override {o!r} would change the run; only {resumable} may "
                     "change when resuming (start a new --run-dir for anything else)")

@@ -27,7 +27,7 @@ from mjxfoot.errors import MjxfootError
 from mjxfoot.paths import CHECKOUT
 from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl import dynsyn, recipe, sharding
-from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError
+from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError, has_checkpoint
 from mjxfoot.rl.config import TrainConfig
 from mjxfoot.rl.evaluate import make_evaluator
 from mjxfoot.rl.export import export_policy
@@ -119,7 +119,7 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
         raise ConfigError(f"devices={mesh.devices.size} with env.impl={cfg.env.impl}: {why}; "
                           "train on one device (devices=1) or with env.impl=jax")
     ckpt_dir = run_dir / "checkpoints"
-    has_ckpt = ckpt_dir.exists() and Checkpointer(ckpt_dir).latest_step() is not None
+    has_ckpt = has_checkpoint(ckpt_dir)
     checkpointer = Checkpointer(ckpt_dir, cfg.keep_checkpoints)
     if has_ckpt and not resume:
         raise MjxfootError(f"{run_dir} already holds checkpoints: pass --resume to continue "

@@ -136,7 +136,7 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
         run_dir.mkdir(parents=True, exist_ok=True)
         save_json(state, record)
     start, last, result = time.monotonic(), None, {}
-    previous = resolve_init(state["init_from"])
+    previous = state["init_from"]  # loop.prepare resolves a recipe's folder (resolve_init)
     for phase in recipe.phases:
         folder = run_dir / phase.name
         if phase.name in state["done"]:
@@ -171,10 +171,12 @@ def _phase_run(phase: Phase, preset: str, stage: str, folder: Path, previous, ov
     phase before it (or the recipe's --init-from)."""
     from mjxfoot import config_io
     from mjxfoot.rl import loop
+    from mjxfoot.rl.checkpoint import has_checkpoint
     from mjxfoot.rl.config import resolve
 
-    if _has_checkpoint(folder):
-        resumable = tuple(o for o in overrides if _key(o) in loop.RESUMABLE_OVERRIDES)
+    if has_checkpoint(folder / "checkpoints"):
+        resumable = tuple(o for o in overrides
+                          if config_io.override_key(o) in loop.RESUMABLE_OVERRIDES)
         cfg = resolve(preset, stage, "ppo", resumable, load_json(folder / "config.json"),
                       loop.RESUMABLE_OVERRIDES)
         for o in overrides:  # the command that started the recipe, repeated, resumes it
@@ -186,12 +188,3 @@ def _phase_run(phase: Phase, preset: str, stage: str, folder: Path, previous, ov
     return loop.prepare(cfg, folder, init_from=previous, model_dir=model_dir)
 
 
-def _key(override: str) -> str:
-    return override.split("=", 1)[0].strip()
-
-
-def _has_checkpoint(folder: Path) -> bool:
-    from mjxfoot.rl.checkpoint import Checkpointer
-
-    ckpt = folder / "checkpoints"
-    return ckpt.exists() and Checkpointer(ckpt).latest_step() is not None
