@@ -2,8 +2,8 @@
 # Sourced by the GPU scripts: make mjxfoot importable on the device machine. With the pack of
 # benchmarks/gpu_bundle.sh: each carried part is kept in /tmp/devpack (the machine keeps /tmp
 # while warm); the base (mujoco, mujoco-mjx, the model: the JAX backend) is unpacked into
-# /tmp/pack as soon as it is here, warp once all of its parts are (.devpack1/warp.parts). Else
-# the carried .whl/ (no warp) is installed as before.
+# /tmp/pack as soon as all its pieces are here, warp once all of its are (.devpack1/base.parts,
+# warp.parts). Else the carried .whl/ (no warp) is installed as before.
 # an active environment that already runs mjxfoot (this repository's .venv) is used as it is
 if [ -n "${VIRTUAL_ENV:-}" ] && python3 -c "import mujoco, mjxfoot" 2>/dev/null; then
   export PYTHONFAULTHANDLER=1 PYTHONUNBUFFERED=1; return 0 2>/dev/null || exit 0
@@ -20,13 +20,20 @@ def unpack(parts, done):
         return
     data = b"".join(open(f"{d}/{p}", "rb").read() for p in parts)
     tarfile.open(fileobj=io.BytesIO(lzma.decompress(data))).extractall("/tmp/pack")
-unpack(["base.tar.xz"], "/tmp/pack/site/mujoco")
-n = int(open(f"{d}/warp.parts").read()) if os.path.exists(f"{d}/warp.parts") else 2
-unpack([f"warp.{i}" for i in range(1, n + 1)], "/tmp/pack/site/warp")
+def pieces(name):  # an older pack held base whole, as base.tar.xz
+    if os.path.exists(f"{d}/{name}.tar.xz"):
+        return [f"{name}.tar.xz"]
+    n = int(open(f"{d}/{name}.parts").read()) if os.path.exists(f"{d}/{name}.parts") else 2
+    return [f"{name}.{i}" for i in range(1, n + 1)]
+unpack(pieces("base"), "/tmp/pack/site/mujoco")
+unpack(pieces("warp"), "/tmp/pack/site/warp")
 PY
 if [ -d /tmp/pack/site/mujoco ]; then
   export PYTHONPATH=/tmp/pack/site:$PWD MJXFOOT_MSHUMAN_DIR=/tmp/pack/devshared/models/ms-human-700
-  [ -d /tmp/pack/site/warp ] || echo "gpu_env.sh: the JAX backend only; impl=warp once .devpack2 (and any further part of the pack) is carried, while warm"
+  [ -d /tmp/pack/site/warp ] || echo "gpu_env.sh: the JAX backend only; impl=warp once every part of the pack has been carried, while warm"
+elif [ -f /tmp/devpack/base.parts ]; then  # a part's call before the base is whole: not an error
+  echo "gpu_env.sh: the pack's pieces so far: $(ls /tmp/devpack | tr '\n' ' '); carry its next part"
+  return 0 2>/dev/null || exit 0
 elif [ -d .whl ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
