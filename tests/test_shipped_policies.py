@@ -190,12 +190,15 @@ def test_stage2_with_the_hip_weighted_5_tracks_closer_than_its_start(model_dir):
 
 
 def test_stage2_from_the_h100_stage1_walks_the_deformable_feet_closest(model_dir):
-    """`stage1_rigid_h100.npz` trained on `flex` by the stage2 recipe on a 2-core CPU (MuJoCo C,
-    512 worlds x 32, 1.02 M control steps in 2,758 s of iterations, run flex-h100-cpu). MuJoCo
-    C, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.286 m/s, 3.47 deg (64 worlds, seed 1: 63 of 64
-    at 1.29 m/s, 3.49 deg); stage2_flex_hip5 gives 3.82 here and fails the bound."""
+    """`stage1_rigid_h100.npz` trained on `flex` by the stage2 recipe on one H200 (MuJoCo Warp,
+    PPO paper, 6.55 M control steps in 348.7 s of iterations, run flex-from-h100, 2026-12-23).
+    MuJoCo C, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.270 m/s, 3.13 deg (64 worlds, seed 1: 64
+    of 64 at 1.27 m/s, 3.12 deg); the same recipe's CPU run that shipped under this name before
+    it (git show 9c717e4:models/policies/stage2_flex_from_h100.npz) gives 3.47 here and fails
+    the bound."""
     policy, saved = shipped("stage2_flex_from_h100", "flex")
     assert saved["env"]["joint_pos_weights"] == HIP_WEIGHTED_5
     assert policy.meta["init_env_steps"] == 84_541_440  # stage1_rigid_h100's three runs
+    assert policy.meta["env_steps"] == 6_553_600
     out = walks_in_mujoco_c(policy, "flex", model_dir)
-    assert out["eval/target_rmse_deg"] < 3.7, out  # 3.47 measured; stage2_flex_hip5 3.82
+    assert out["eval/target_rmse_deg"] < 3.35, out  # 3.13 measured; the CPU run's 3.47
