@@ -63,13 +63,14 @@ RECIPES = {
         Phase("3-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
               ("total_steps=28835840", "eval_every=25")),
     )),
-    # flex-kq2w3-h100's run (all three targets after 6.55 M steps, 381 s on one H100) with the
-    # r_q weights stage 1's recipe ends with
+    # flex-kq2w3-h100's run with the r_q weights stage 1's recipe ends with; from
+    # stage1_rigid_h100: all three targets after 1.31 M steps, 70.6 s on one H200 (2026-12-23)
     "stage2": Recipe("flex", (
         Phase("1-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
               ("total_steps=10000000", "eval_every=10")),
     ), needs_init=True),
-    # stage 1's from-scratch run on the deformable feet at stage 2's budget (issue 7's control)
+    # stage 1's from-scratch run on the deformable feet at stage 2's budget (issue 7's control):
+    # no episode walks after it, 614 s on one H200 (2026-12-23)
     "stage2-scratch": Recipe("flex", (
         Phase("1-scratch", SCRATCH_ENV, ("total_steps=11141120", "eval_every=10")),
     )),
