@@ -24,7 +24,7 @@ set -euo pipefail
 # (2026-12-21), and a larger spare costs nothing while the last part has room
 tree=$(git ls-files -z --cached --others --exclude-standard | du -cb --files0-from=- | tail -1 | cut -f1)
 limit=$(( (64 * 1024 * 1024) - (${SPARE_MIB:-4} * 1024 * 1024) - tree ))
-[ "$limit" -gt 1048576 ] || { echo "the working tree ($tree bytes) leaves no room for a pack part under the 64 MiB carry"; exit 1; }
+[ "$limit" -ge 1048576 ] || { echo "the working tree ($tree bytes) leaves no room for a pack part under the 64 MiB carry"; exit 1; }
 split_streams() {  # NAME=FILE ...: the streams end to end over .devpack1, 2, ..., $limit bytes each
   rm -rf .devpack[0-9]*
   python3 - "$limit" "$@" <<'PY'
