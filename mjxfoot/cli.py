@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -156,6 +157,15 @@ def cmd_bench(args) -> dict:
                                 impl=impl))
                             save({"train": rows})
         return {"train": rows}
+    if args.warp_profile:
+        # Warp allocates beside JAX here: JAX must not take 75 % of the card up front
+        os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+        from mjxfoot.warp_profile import run_warp_profile
+
+        margins = tuple(float(x) for x in args.row_margins.split(",")) if args.row_margins else ()
+        return run_warp_profile(args.variants.split(",")[0], worlds, args.steps,
+                                tuple(args.warp_parts.split(",")), save, args.flex_edges,
+                                margins)
     if args.profile:
         return _bench_profile(args, worlds, save)
     if args.env:
@@ -511,6 +521,18 @@ def parser() -> argparse.ArgumentParser:
                         "step with one cost taken away at a time; not in the default)")
     s.add_argument("--settings", default=None, metavar="I,J,...",
                    help="--profile: indices into step_profile.DEFAULT_SETTINGS (default all)")
+    s.add_argument("--warp-profile", action="store_true",
+                   help="MuJoCo Warp's step in Warp itself (mjxfoot.warp_profile): the captured "
+                        "step with and without the conditional solver loop, CUDA-event times "
+                        "per function, and MJX's scan under each JAX graph mode")
+    s.add_argument("--warp-parts", default="graph,events,bridge",
+                   help="--warp-profile: which of graph, rows, events, bridge to run")
+    s.add_argument("--row-margins", default="", metavar="M1,M2,...",
+                   help="--warp-profile rows: constraint-row buffers as multiples of the JAX "
+                        "backend's rows per world (the env's is 2)")
+    s.add_argument("--flex-edges", default="linear",
+                   choices=("linear", "equality", "spring", "foundation"),
+                   help="--warp-profile: the flex foot's edges (the env's default: linear)")
     s.add_argument("--sweep", default=None, metavar="K1,K2,...",
                    help="time K vmapped training runs (mjxfoot sweep) of --worlds worlds each, "
                         "until the device runs out of memory")

@@ -77,8 +77,9 @@ def physics_model(mjx_model: mujoco.MjModel, impl: str) -> mujoco.MjModel:
     return m
 
 
-def put_model(model: mujoco.MjModel, impl: str, name: str):
-    """`mjx.put_model` for `impl`; a feature the backend lacks raises UnsupportedFeatureError."""
+def put_model(model: mujoco.MjModel, impl: str, name: str, graph_mode=None):
+    """`mjx.put_model` for `impl`; a feature the backend lacks raises UnsupportedFeatureError.
+    `graph_mode` (warp): a `warp.JaxCallableGraphMode`, else MJX's default for the platform."""
     check_impl(impl)
     if impl == "c":
         raise MjxfootError(f"{name}: impl='c' is MuJoCo C itself, which the env and the learners "
@@ -88,17 +89,23 @@ def put_model(model: mujoco.MjModel, impl: str, name: str):
     if impl == "warp":
         _quiet_warp()
     try:
-        mx = mjx.put_model(model, impl=impl)
+        kw = {"graph_mode": graph_mode} if graph_mode is not None else {}
+        mx = mjx.put_model(model, impl=impl, **kw)
     except (NotImplementedError, ValueError) as err:
         raise UnsupportedFeatureError(f"{name}: MJX ({impl}) rejects it: {err}") from err
-    if impl == "warp":  # keep the buffer-overflow warnings (dropped contacts or rows), not the
-        # solver's iteration-limit ones: 8 Newton iterations is the documented setting, and the
-        # JAX backend stops there silently too
-        from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType as O
-
-        keep = int(O.ALL & ~(O.ITERATIONS | O.LS_ITERATIONS))
+    if impl == "warp":
+        keep = overflow_warnings()
         mx = mx.replace(opt=mx.opt.replace(_impl=mx.opt._impl.replace(warn_overflow=keep)))
     return mx
+
+
+def overflow_warnings() -> int:
+    """Warp's `warn_overflow` mask: the buffer overflows (dropped contacts or rows), not the
+    solver's iteration limits (8 Newton iterations is the documented setting, and the JAX
+    backend stops there silently too)."""
+    from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType as O
+
+    return int(O.ALL & ~(O.ITERATIONS | O.LS_ITERATIONS))
 
 
 @functools.cache

@@ -1,0 +1,247 @@
+"""Where MuJoCo Warp's physics step spends its time, timed in Warp itself, and what the JAX
+bridge adds (`mjxfoot bench --warp-profile`).
+
+MJX runs MuJoCo Warp's whole step as one XLA foreign-function call inside the env's jitted
+scan. Here the same step, on the same MjModel and buffer sizes as `backend.make_data` gives the
+env, runs in Warp directly:
+
+- `graph_rate`: physics steps/s of one step captured as a CUDA graph and replayed. With the
+  solver's conditional graph a world's Newton loop ends when the batch has converged; without
+  it every step runs all `iterations`, as it must under JAX (MJX turns the conditional off).
+- `event_profile`: CUDA-event time of each scoped function of the step (MuJoCo Warp's own
+  `event_scope`s, and the solver's parts wrapped here), per physics step and as a share of it.
+- `bridge_rate`: the same model through `mjx.step` in a jitted scan, under each of Warp's JAX
+  graph modes: the gap to `graph_rate` is what the bridge costs.
+
+On a CPU there are no CUDA graphs or events: `graph_rate` times plain launches, and
+`event_profile` needs a GPU.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjxfoot.model import backend
+from mjxfoot.model.build import BuiltModel, build, physics_model
+from mjxfoot.model.foot_params import FlexMjxParams
+
+BRIDGE_MODES = ("WARP", "WARP_STAGED", "WARP_STAGED_EX", "JAX", "NONE")
+"""`warp.JaxCallableGraphMode` names: who captures the step's CUDA graph, and whether Warp
+stages the buffers (MJX's default on a GPU is WARP)."""
+SOLVER_PARTS = ("_update_constraint", "_update_gradient", "_update_gradient_incremental",
+                "_cholesky_factorize_solve", "init_context")
+"""MuJoCo Warp solver functions without an `event_scope` of their own, timed here."""
+
+
+def _mjw():
+    backend._quiet_warp()
+    import mujoco.mjx.third_party.mujoco_warp as mjw
+
+    return mjw
+
+
+def built_variant(variant: str, flex_edges: str = "linear") -> BuiltModel:
+    """The variant the env simulates (`flex` on the env's default linear edges)."""
+    return build(variant, flex=FlexMjxParams(edges=flex_edges)) if variant == "flex" \
+        else build(variant)
+
+
+def warp_batch(built: BuiltModel, worlds: int, settle: int = 25, seed: int = 0,
+               row_margin: float = backend.ROW_MARGIN):
+    """(Warp Model, Data) of `worlds` worlds from the keyframe, `settle` physics steps on under
+    one uniform random activation per world, with the env's contact and row buffers (rows
+    scaled by `row_margin` instead of the env's margin, to time the buffer's size)."""
+    mjw = _mjw()
+    mjm = physics_model(built, "warp")
+    contacts, rows = backend.per_world_sizes(mjm)
+    mjd = mujoco.MjData(mjm)
+    mujoco.mj_resetDataKeyframe(mjm, mjd, 0)
+    m = mjw.put_model(mjm)
+    m.opt.graph_conditional = False
+    m.opt.warn_overflow = backend.overflow_warnings()
+    d = mjw.put_data(mjm, mjd, nworld=worlds, njmax=max(int(row_margin * rows), 8),
+                     naconmax=worlds * max(backend.CONTACT_MARGIN * contacts,
+                                           backend.MIN_CONTACTS_PER_WORLD))
+    ctrl = np.random.default_rng(seed).uniform(size=(worlds, mjm.nu)).astype(np.float32)
+    d.ctrl.assign(ctrl)
+    for _ in range(settle):
+        mjw.step(m, d)
+    return m, d
+
+
+def _sync() -> None:
+    import warp as wp
+
+    wp.synchronize()
+
+
+def graph_rate(m, d, steps: int, conditional: bool = False) -> dict:
+    """Physics steps/s of `steps` steps of the batch in place (a replayed CUDA graph on a GPU;
+    `conditional`: the solver's loop as a conditional graph node, stopping at convergence)."""
+    import warp as wp
+
+    mjw = _mjw()
+    cuda = wp.get_device().is_cuda
+    conditional = conditional and cuda and wp.is_conditional_graph_supported()
+    m.opt.graph_conditional = conditional
+    try:
+        t0 = time.perf_counter()
+        if cuda:
+            with wp.ScopedCapture() as capture:
+                mjw.step(m, d)
+            run = lambda: wp.capture_launch(capture.graph)  # noqa: E731
+        else:
+            run = lambda: mjw.step(m, d)  # noqa: E731
+        run()
+        _sync()
+        capture_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            run()
+        _sync()
+        run_s = time.perf_counter() - t0
+    finally:
+        m.opt.graph_conditional = False
+    qpos = d.qpos.numpy()
+    return {"graph": cuda, "conditional": conditional, "worlds": d.nworld, "steps": steps,
+            "steps_per_s": d.nworld * steps / run_s, "run_s": run_s, "capture_s": capture_s,
+            "finite": bool(np.isfinite(qpos).all()),
+            "mean_rows": float(d.nefc.numpy().mean()),
+            "contacts": int(d.nacon.numpy()[0]), "njmax": int(d.njmax)}
+
+
+@contextlib.contextmanager
+def _solver_scopes():
+    """Wrap the solver functions of SOLVER_PARTS in `event_scope` while inside."""
+    from mujoco.mjx.third_party.mujoco_warp._src import solver, warp_util
+
+    saved = {name: getattr(solver, name) for name in SOLVER_PARTS if hasattr(solver, name)}
+    try:
+        for name, fn in saved.items():
+            setattr(solver, name, warp_util.event_scope(fn, name.lstrip("_")))
+        yield
+    finally:
+        for name, fn in saved.items():
+            setattr(solver, name, fn)
+
+
+def event_profile(m, d, steps: int) -> list[dict]:
+    """Per scoped function of the step: milliseconds per physics step of the whole batch, calls
+    per step and share of the step, nested as `forward/fwd_position/kinematics` (a GPU only:
+    CUDA events)."""
+    import warp as wp
+    from mujoco.mjx.third_party.mujoco_warp._src import warp_util
+
+    if not wp.get_device().is_cuda:
+        raise RuntimeError("event_profile times CUDA events: it needs a GPU")
+    mjw = _mjw()
+    with _solver_scopes(), warp_util.EventTracer() as tracer:
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mjw.step(m, d)
+        _sync()
+        wall_s = time.perf_counter() - t0
+        trace = tracer.trace()
+    rows = flatten_trace(trace, steps)
+    rows.insert(0, {"name": "step (wall clock, un-captured launches)", "depth": 0,
+                    "ms_per_step": 1e3 * wall_s / steps, "calls_per_step": 1.0})
+    total = sum(r["ms_per_step"] for r in rows[1:] if r["depth"] == 0)
+    for r in rows:
+        r["share"] = r["ms_per_step"] / total if total else float("nan")
+    return rows
+
+
+def flatten_trace(trace: dict, steps: int, prefix: str = "", depth: int = 0) -> list[dict]:
+    """`EventTracer.trace()` ({name: (event ms, sub-trace)}) as rows, parents before children,
+    siblings by time spent."""
+    rows = []
+    for name, (events, sub) in sorted(trace.items(), key=lambda kv: -sum(kv[1][0])):
+        path = f"{prefix}{name}"
+        rows.append({"name": path, "depth": depth, "ms_per_step": sum(events) / steps,
+                     "calls_per_step": len(events) / steps})
+        rows += flatten_trace(sub, steps, path + "/", depth + 1)
+    return rows
+
+
+def bridge_rate(built: BuiltModel, worlds: int, steps: int, mode: str, seed: int = 0) -> dict:
+    """Physics steps/s of `mjx.step` in a jitted scan of `steps` (compile apart) under Warp's
+    JAX graph `mode`; an error (a mode the platform lacks) is the row, not the end."""
+    try:
+        return {"mode": mode, **_bridge_rate(built, worlds, steps, mode, seed)}
+    except Exception as err:  # noqa: BLE001 - the mode's failure is the measurement
+        return {"mode": mode, "error": f"{type(err).__name__}: {str(err)[:300]}"}
+
+
+def _bridge_rate(built: BuiltModel, worlds: int, steps: int, mode: str, seed: int) -> dict:
+    import warp as wp
+
+    from mjxfoot.bench import _timed_twice
+    from mjxfoot.mjx_import import mjx
+
+    model = physics_model(built, "warp")
+    mx = backend.put_model(model, "warp", f"variant {built.variant!r}",
+                           graph_mode=getattr(wp.JaxCallableGraphMode, mode))
+    template = backend.make_data(model, "warp", worlds)
+    q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(seed), worlds)
+    init = jax.jit(jax.vmap(lambda k: template.replace(
+        qpos=q0, ctrl=jax.random.uniform(k, (model.nu,)))))
+
+    @jax.jit
+    def run(d):
+        step = jax.vmap(lambda x: mjx.step(mx, x))
+        return jax.lax.scan(lambda d, _: (step(d), None), d, None, length=steps)[0]
+
+    d, first_s, run_s = _timed_twice(run, init(keys))
+    return {"worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / run_s,
+            "run_s": run_s, "compile_s": max(first_s - run_s, 0.0),
+            "finite": bool(jnp.all(jnp.isfinite(d.qpos)))}
+
+
+def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: tuple[str, ...],
+                     save=lambda result: None, flex_edges: str = "linear",
+                     row_margins: tuple[float, ...] = ()) -> dict:
+    """The profile as one JSON-ready dict, saved after each measurement: `graph` (captured step,
+    without and with the conditional solver loop, at each world count), `rows` (the row buffer
+    at each of `row_margins`), `events` (at the first world count) and `bridge` (MJX's jitted
+    scan under each graph mode, at the first world count)."""
+    import warp as wp
+
+    built = built_variant(variant, flex_edges)
+    out = {"variant": variant, "flex_edges": flex_edges, "device": str(wp.get_device()),
+           "jax_device": str(jax.devices()[0].device_kind), "mujoco": mujoco.__version__,
+           "warp": wp.__version__, "graph": [], "rows": [], "events": [], "bridge": []}
+    for n in worlds if "graph" in parts else ():
+        try:
+            m, d = warp_batch(built, n)
+            for conditional in (False, True):
+                out["graph"].append(graph_rate(m, d, steps, conditional))
+                save(out)
+            del m, d
+        except Exception as err:  # noqa: BLE001 - out of device memory ends the world sweep
+            out["graph"].append({"worlds": n, "error": f"{type(err).__name__}: {str(err)[:300]}"})
+            save(out)
+            break
+    for margin in row_margins if "rows" in parts else ():
+        m, d = warp_batch(built, worlds[0], row_margin=margin)
+        out["rows"].append({"row_margin": margin, **graph_rate(m, d, steps)})
+        save(out)
+        del m, d
+    if "events" in parts and not wp.get_device().is_cuda:
+        out["events"] = [{"error": "event_profile times CUDA events: it needs a GPU"}]
+    elif "events" in parts:
+        m, d = warp_batch(built, worlds[0])
+        out["events"] = event_profile(m, d, steps)
+        save(out)
+        del m, d
+    if "bridge" in parts:
+        for mode in BRIDGE_MODES:
+            out["bridge"].append(bridge_rate(built, worlds[0], steps, mode))
+            save(out)
+    return out
