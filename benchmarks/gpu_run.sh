@@ -15,7 +15,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$OUT
 if [ "${WARPPROF_S:-0}" -gt 0 ]; then  # MuJoCo Warp's step in Warp itself (mjxfoot.warp_profile)
   timeout -s ABRT -k 10 "$WARPPROF_S" python3 -m mjxfoot.cli bench --warp-profile \
     --variants "${WARPPROF_VARIANT:-flex}" --worlds "${WARPPROF_WORLDS:-4096,8192}" \
-    --steps "${WARPPROF_STEPS:-50}" --warp-parts "${WARPPROF_PARTS:-graph,rows,events,bridge}" \
+    --steps "${WARPPROF_STEPS:-50}" --warp-parts "${WARPPROF_PARTS:-graph,rows,settings,events,bridge}" \
     --row-margins "${WARPPROF_MARGINS:-1}" --out "$OUT/warp_profile.json" > "$OUT/warp_profile.log" 2>&1
   echo "warp profile rc=$?"; tail -c 1500 "$OUT/warp_profile.log"
 fi

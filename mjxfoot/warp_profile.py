@@ -20,6 +20,7 @@ On a CPU there are no CUDA graphs or events: `graph_rate` times plain launches, 
 from __future__ import annotations
 
 import contextlib
+import copy
 import time
 
 import jax
@@ -34,6 +35,16 @@ from mjxfoot.model.foot_params import FlexMjxParams
 BRIDGE_MODES = ("WARP", "WARP_STAGED", "WARP_STAGED_EX", "JAX", "NONE")
 """`warp.JaxCallableGraphMode` names: who captures the step's CUDA graph, and whether Warp
 stages the buffers (MJX's default on a GPU is WARP)."""
+SETTINGS = {
+    "as built": None,
+    "line search 8": lambda mjm: setattr(mjm.opt, "ls_iterations", 8),
+    "line search 4": lambda mjm: setattr(mjm.opt, "ls_iterations", 4),
+    "tolerance 1e-5": lambda mjm: setattr(mjm.opt, "tolerance", 1e-5),
+    "dense Jacobian": lambda mjm: setattr(mjm.opt, "jacobian", mujoco.mjtJacobian.mjJAC_DENSE),
+}
+"""Solver settings timed by the `settings` part: the three that `mjxfoot validate-solver` finds
+the flex model can take (ground reaction force within 5 % of a converged solve, docs/model.md),
+and the dense constraint Jacobian (the same dynamics; backend.py picks sparse above 60 DoFs)."""
 SOLVER_PARTS = ("_update_constraint", "_update_gradient", "_update_gradient_incremental",
                 "_cholesky_factorize_solve", "init_context")
 """MuJoCo Warp solver functions without an `event_scope` of their own, timed here."""
@@ -53,12 +64,16 @@ def built_variant(variant: str, flex_edges: str = "linear") -> BuiltModel:
 
 
 def warp_batch(built: BuiltModel, worlds: int, settle: int = 25, seed: int = 0,
-               row_margin: float = backend.ROW_MARGIN):
+               row_margin: float = backend.ROW_MARGIN, edit=None):
     """(Warp Model, Data) of `worlds` worlds from the keyframe, `settle` physics steps on under
     one uniform random activation per world, with the env's contact and row buffers (rows
-    scaled by `row_margin` instead of the env's margin, to time the buffer's size)."""
+    scaled by `row_margin` instead of the env's margin, to time the buffer's size); `edit(mjm)`
+    changes a copy of the MjModel first (a solver setting)."""
     mjw = _mjw()
     mjm = physics_model(built, "warp")
+    if edit is not None:
+        mjm = copy.deepcopy(mjm)
+        edit(mjm)
     contacts, rows = backend.per_world_sizes(mjm)
     mjd = mujoco.MjData(mjm)
     mujoco.mj_resetDataKeyframe(mjm, mjd, 0)
@@ -133,25 +148,30 @@ def _solver_scopes():
 
 def event_profile(m, d, steps: int) -> list[dict]:
     """Per scoped function of the step: milliseconds per physics step of the whole batch, calls
-    per step and share of the step, nested as `forward/fwd_position/kinematics` (a GPU only:
-    CUDA events)."""
+    per step and share of the step, nested as `step/forward/solve` (a GPU only). The events are
+    recorded inside the captured graph and read after each of `steps` replays, so they time the
+    card's work, not Python's launches (un-captured, the launches and `event_scope`'s stack walk
+    leave the card idle most of the time)."""
     import warp as wp
     from mujoco.mjx.third_party.mujoco_warp._src import warp_util
 
     if not wp.get_device().is_cuda:
         raise RuntimeError("event_profile times CUDA events: it needs a GPU")
     mjw = _mjw()
+    merged = {}
     with _solver_scopes(), warp_util.EventTracer() as tracer:
+        with wp.ScopedCapture() as capture:
+            mjw.step(m, d)
         t0 = time.perf_counter()
         for _ in range(steps):
-            mjw.step(m, d)
-        _sync()
+            wp.capture_launch(capture.graph)
+            _sync()
+            merged = warp_util._merge(merged, tracer.trace())
         wall_s = time.perf_counter() - t0
-        trace = tracer.trace()
-    rows = flatten_trace(trace, steps)
-    rows.insert(0, {"name": "step (wall clock, un-captured launches)", "depth": 0,
+    rows = flatten_trace(merged, steps)
+    total = sum(r["ms_per_step"] for r in rows if r["depth"] == 0)
+    rows.insert(0, {"name": "replayed graph (wall clock, a sync after each)", "depth": 0,
                     "ms_per_step": 1e3 * wall_s / steps, "calls_per_step": 1.0})
-    total = sum(r["ms_per_step"] for r in rows[1:] if r["depth"] == 0)
     for r in rows:
         r["share"] = r["ms_per_step"] / total if total else float("nan")
     return rows
@@ -209,14 +229,15 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
                      row_margins: tuple[float, ...] = ()) -> dict:
     """The profile as one JSON-ready dict, saved after each measurement: `graph` (captured step,
     without and with the conditional solver loop, at each world count), `rows` (the row buffer
-    at each of `row_margins`), `events` (at the first world count) and `bridge` (MJX's jitted
-    scan under each graph mode, at the first world count)."""
+    at each of `row_margins`), `settings` (SETTINGS), `events` and `bridge` (MJX's jitted scan
+    under each graph mode); all but `graph` at the first world count."""
     import warp as wp
 
     built = built_variant(variant, flex_edges)
     out = {"variant": variant, "flex_edges": flex_edges, "device": str(wp.get_device()),
            "jax_device": str(jax.devices()[0].device_kind), "mujoco": mujoco.__version__,
-           "warp": wp.__version__, "graph": [], "rows": [], "events": [], "bridge": []}
+           "warp": wp.__version__, "graph": [], "rows": [], "settings": [], "events": [],
+           "bridge": []}
     for n in worlds if "graph" in parts else ():
         try:
             m, d = warp_batch(built, n)
@@ -233,6 +254,15 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
         out["rows"].append({"row_margin": margin, **graph_rate(m, d, steps)})
         save(out)
         del m, d
+    for name, edit in SETTINGS.items() if "settings" in parts else ():
+        try:
+            m, d = warp_batch(built, worlds[0], edit=edit)
+            out["settings"].append({"setting": name, **graph_rate(m, d, steps)})
+            del m, d
+        except Exception as err:  # noqa: BLE001 - a setting Warp rejects is the row
+            out["settings"].append({"setting": name,
+                                    "error": f"{type(err).__name__}: {str(err)[:300]}"})
+        save(out)
     if "events" in parts and not wp.get_device().is_cuda:
         out["events"] = [{"error": "event_profile times CUDA events: it needs a GPU"}]
     elif "events" in parts:
