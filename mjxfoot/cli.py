@@ -526,7 +526,8 @@ def parser() -> argparse.ArgumentParser:
                         "step with and without the conditional solver loop, CUDA-event times "
                         "per function, and MJX's scan under each JAX graph mode")
     s.add_argument("--warp-parts", default="graph,events,bridge",
-                   help="--warp-profile: which of graph, rows, settings, events, bridge to run")
+                   help="--warp-profile: which of graph, rows, settings, block_dims, events, "
+                        "bridge to run")
     s.add_argument("--row-margins", default="", metavar="M1,M2,...",
                    help="--warp-profile rows: constraint-row buffers as multiples of the JAX "
                         "backend's rows per world (the env's is 2)")

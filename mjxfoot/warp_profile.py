@@ -41,10 +41,23 @@ SETTINGS = {
     "line search 4": lambda mjm: setattr(mjm.opt, "ls_iterations", 4),
     "tolerance 1e-5": lambda mjm: setattr(mjm.opt, "tolerance", 1e-5),
     "dense Jacobian": lambda mjm: setattr(mjm.opt, "jacobian", mujoco.mjtJacobian.mjJAC_DENSE),
+    "damping explicit (eulerdamp off)": lambda mjm: setattr(
+        mjm.opt, "disableflags", mjm.opt.disableflags | mujoco.mjtDisableBit.mjDSBL_EULERDAMP),
 }
 """Solver settings timed by the `settings` part: the three that `mjxfoot validate-solver` finds
 the flex model can take (ground reaction force within 5 % of a converged solve, docs/model.md),
-and the dense constraint Jacobian (the same dynamics; backend.py picks sparse above 60 DoFs)."""
+the dense constraint Jacobian (the same dynamics; backend.py picks sparse above 60 DoFs), and
+Euler's damping made explicit (it skips a second factorization of M per step, and changes the
+dynamics: a candidate for validate-flex, not a setting in use)."""
+BLOCK_DIMS = {
+    "update_gradient_cholesky_blocked": (64, 128, 256),
+    "linesearch_iterative": (64, 128),
+    "update_gradient_JTDAJ_sparse": (64, 256),
+}
+"""`Model.block_dim` fields (threads per world's tile block) timed by the `block_dims` part
+beside MuJoCo Warp's defaults (32, 32 and 128): the Newton step's dense Cholesky of the
+170-DoF Hessian, the line search, and the Hessian's sparse assembly. The same arithmetic spread
+over more threads."""
 SOLVER_PARTS = ("_update_constraint", "_update_gradient", "_update_gradient_incremental",
                 "_cholesky_factorize_solve", "init_context")
 """MuJoCo Warp solver functions without an `event_scope` of their own, timed here."""
@@ -129,6 +142,39 @@ def graph_rate(m, d, steps: int, conditional: bool = False) -> dict:
             "finite": bool(np.isfinite(qpos).all()),
             "mean_rows": float(d.nefc.numpy().mean()),
             "contacts": int(d.nacon.numpy()[0]), "njmax": int(d.njmax)}
+
+
+def block_dim_rates(m, d, steps: int, field: str, values) -> list[dict]:
+    """`graph_rate` with `m.block_dim.<field>` at each of `values` (restored after); a value
+    Warp rejects is an error row."""
+    default = getattr(m.block_dim, field)
+    rows = []
+    try:
+        for value in values:
+            setattr(m.block_dim, field, value)
+            try:
+                rows.append({"field": field, "value": value, **graph_rate(m, d, steps)})
+            except Exception as err:  # noqa: BLE001 - the value's failure is the row
+                rows.append({"field": field, "value": value,
+                             "error": f"{type(err).__name__}: {str(err)[:300]}"})
+    finally:
+        setattr(m.block_dim, field, default)
+    return rows
+
+
+def block_dim_agreement(built: BuiltModel, field: str, value: int, worlds: int = 64) -> dict:
+    """How far one step's `qacc` moves with `m.block_dim.<field> = value`: two batches built
+    alike (their start's difference is the noise floor: Warp's contact order is not fixed), one
+    stepped with the default and one with `value`."""
+    mjw = _mjw()
+    (m0, d0), (m1, d1) = warp_batch(built, worlds), warp_batch(built, worlds)
+    start = float(np.abs(d0.qpos.numpy() - d1.qpos.numpy()).max())
+    setattr(m1.block_dim, field, value)
+    mjw.step(m0, d0)
+    mjw.step(m1, d1)
+    a0, a1 = d0.qacc.numpy(), d1.qacc.numpy()
+    return {"start_max_dqpos": start, "max_dqacc": float(np.abs(a0 - a1).max()),
+            "max_abs_qacc": float(np.abs(a0).max())}
 
 
 @contextlib.contextmanager
@@ -229,15 +275,16 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
                      row_margins: tuple[float, ...] = ()) -> dict:
     """The profile as one JSON-ready dict, saved after each measurement: `graph` (captured step,
     without and with the conditional solver loop, at each world count), `rows` (the row buffer
-    at each of `row_margins`), `settings` (SETTINGS), `events` and `bridge` (MJX's jitted scan
-    under each graph mode); all but `graph` at the first world count."""
+    at each of `row_margins`), `settings` (SETTINGS), `block_dims` (BLOCK_DIMS), `events` and
+    `bridge` (MJX's jitted scan under each graph mode); all but `graph` at the first world
+    count."""
     import warp as wp
 
     built = built_variant(variant, flex_edges)
     out = {"variant": variant, "flex_edges": flex_edges, "device": str(wp.get_device()),
            "jax_device": str(jax.devices()[0].device_kind), "mujoco": mujoco.__version__,
-           "warp": wp.__version__, "graph": [], "rows": [], "settings": [], "events": [],
-           "bridge": []}
+           "warp": wp.__version__, "graph": [], "rows": [], "settings": [], "block_dims": [],
+           "events": [], "bridge": []}
     for n in worlds if "graph" in parts else ():
         try:
             m, d = warp_batch(built, n)
@@ -263,6 +310,17 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
             out["settings"].append({"setting": name,
                                     "error": f"{type(err).__name__}: {str(err)[:300]}"})
         save(out)
+    if "block_dims" in parts:
+        m, d = warp_batch(built, worlds[0])
+        out["block_dims"].append({"field": "(defaults)", **graph_rate(m, d, steps)})
+        save(out)
+        for field, values in BLOCK_DIMS.items():
+            for row in block_dim_rates(m, d, steps, field, values):
+                if "error" not in row:
+                    row.update(block_dim_agreement(built, field, row["value"]))
+                out["block_dims"].append(row)
+                save(out)
+        del m, d
     if "events" in parts and not wp.get_device().is_cuda:
         out["events"] = [{"error": "event_profile times CUDA events: it needs a GPU"}]
     elif "events" in parts:
