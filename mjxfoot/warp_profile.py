@@ -50,14 +50,17 @@ the dense constraint Jacobian (the same dynamics; backend.py picks sparse above 
 Euler's damping made explicit (it skips a second factorization of M per step, and changes the
 dynamics: a candidate for validate-flex, not a setting in use)."""
 BLOCK_DIMS = {
-    "update_gradient_cholesky_blocked": (64, 128, 256),
+    "update_gradient_cholesky_blocked": (64,),
     "linesearch_iterative": (64, 128),
     "update_gradient_JTDAJ_sparse": (64, 256),
+    "cholesky_solve": (32, 128),
+    "cholesky_factorize_solve": (64,),
 }
 """`Model.block_dim` fields (threads per world's tile block) timed by the `block_dims` part
-beside MuJoCo Warp's defaults (32, 32 and 128): the Newton step's dense Cholesky of the
-170-DoF Hessian, the line search, and the Hessian's sparse assembly. The same arithmetic spread
-over more threads."""
+beside MuJoCo Warp's defaults (32, 32, 128, 64 and 32): the Newton step's dense Cholesky of the
+170-DoF Hessian, the line search, the Hessian's sparse assembly, and the tile Cholesky of the
+mass matrix. The same arithmetic spread over other thread counts; each row on a fresh batch,
+each followed by the defaults again (the card's drift)."""
 SOLVER_PARTS = ("_update_constraint", "_update_gradient", "_update_gradient_incremental",
                 "_cholesky_factorize_solve", "init_context")
 """MuJoCo Warp solver functions without an `event_scope` of their own, timed here."""
@@ -98,9 +101,26 @@ def warp_batch(built: BuiltModel, worlds: int, settle: int = 25, seed: int = 0,
                                            backend.MIN_CONTACTS_PER_WORLD))
     ctrl = np.random.default_rng(seed).uniform(size=(worlds, mjm.nu)).astype(np.float32)
     d.ctrl.assign(ctrl)
-    for _ in range(settle):
-        mjw.step(m, d)
+    _steps(m, d, settle)
     return m, d
+
+
+def _steps(m, d, n: int) -> None:
+    """`n` steps in place: on a GPU the first launched (it loads the kernels), the rest a
+    replayed graph of one step (launched one by one, Python's launches would set the pace)."""
+    import warp as wp
+
+    mjw = _mjw()
+    if n > 0:
+        mjw.step(m, d)
+    if n > 1 and wp.get_device().is_cuda:
+        with wp.ScopedCapture() as capture:
+            mjw.step(m, d)
+        for _ in range(n - 1):
+            wp.capture_launch(capture.graph)
+    else:
+        for _ in range(n - 1):
+            mjw.step(m, d)
 
 
 def _sync() -> None:
@@ -144,30 +164,26 @@ def graph_rate(m, d, steps: int, conditional: bool = False) -> dict:
             "contacts": int(d.nacon.numpy()[0]), "njmax": int(d.njmax)}
 
 
-def block_dim_rates(m, d, steps: int, field: str, values) -> list[dict]:
-    """`graph_rate` with `m.block_dim.<field>` at each of `values` (restored after); a value
-    Warp rejects is an error row."""
-    default = getattr(m.block_dim, field)
-    rows = []
+def block_dim_rate(built: BuiltModel, worlds: int, steps: int, field: str | None = None,
+                   value: int | None = None) -> dict:
+    """`graph_rate` of a fresh batch (a batch stepped on loses contacts as its worlds fall, and
+    runs faster for it) with `m.block_dim.<field> = value`; a value Warp rejects is the row."""
+    row = {"field": field or "(defaults)", "value": value}
     try:
-        for value in values:
+        m, d = warp_batch(built, worlds)
+        if field is not None:
             setattr(m.block_dim, field, value)
-            try:
-                rows.append({"field": field, "value": value, **graph_rate(m, d, steps)})
-            except Exception as err:  # noqa: BLE001 - the value's failure is the row
-                rows.append({"field": field, "value": value,
-                             "error": f"{type(err).__name__}: {str(err)[:300]}"})
-    finally:
-        setattr(m.block_dim, field, default)
-    return rows
+        return {**row, **graph_rate(m, d, steps)}
+    except Exception as err:  # noqa: BLE001 - the value's failure is the row
+        return {**row, "error": f"{type(err).__name__}: {str(err)[:300]}"}
 
 
 def block_dim_agreement(built: BuiltModel, field: str, value: int, worlds: int = 64) -> dict:
-    """How far one step's `qacc` moves with `m.block_dim.<field> = value`: two batches built
-    alike (their start's difference is the noise floor: Warp's contact order is not fixed), one
-    stepped with the default and one with `value`."""
+    """How far one step's `qacc` moves with `m.block_dim.<field> = value`: two batches at the
+    keyframe (their start is checked equal), one stepped with the default and one with
+    `value`."""
     mjw = _mjw()
-    (m0, d0), (m1, d1) = warp_batch(built, worlds), warp_batch(built, worlds)
+    (m0, d0), (m1, d1) = warp_batch(built, worlds, settle=0), warp_batch(built, worlds, settle=0)
     start = float(np.abs(d0.qpos.numpy() - d1.qpos.numpy()).max())
     setattr(m1.block_dim, field, value)
     mjw.step(m0, d0)
@@ -311,16 +327,15 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
                                     "error": f"{type(err).__name__}: {str(err)[:300]}"})
         save(out)
     if "block_dims" in parts:
-        m, d = warp_batch(built, worlds[0])
-        out["block_dims"].append({"field": "(defaults)", **graph_rate(m, d, steps)})
+        out["block_dims"].append(block_dim_rate(built, worlds[0], steps))
         save(out)
-        for field, values in BLOCK_DIMS.items():
-            for row in block_dim_rates(m, d, steps, field, values):
-                if "error" not in row:
-                    row.update(block_dim_agreement(built, field, row["value"]))
-                out["block_dims"].append(row)
-                save(out)
-        del m, d
+        for field, value in ((f, v) for f, values in BLOCK_DIMS.items() for v in values):
+            row = block_dim_rate(built, worlds[0], steps, field, value)
+            if "error" not in row:
+                row.update(block_dim_agreement(built, field, value))
+            out["block_dims"].append(row)
+            out["block_dims"].append(block_dim_rate(built, worlds[0], steps))  # drift check
+            save(out)
     if "events" in parts and not wp.get_device().is_cuda:
         out["events"] = [{"error": "event_profile times CUDA events: it needs a GPU"}]
     elif "events" in parts:
