@@ -44,8 +44,8 @@ def constraint_sizes(built: BuiltModel) -> dict:
 
 
 def mjx_steps_per_second(built: BuiltModel, worlds: int, steps: int = 100, seed: int = 0,
-                         impl: str = "jax") -> dict:
-    mx = to_mjx(built, impl)
+                         impl: str = "jax", graph_mode=None) -> dict:
+    mx = to_mjx(built, impl, graph_mode)
     model = physics_model(built, impl)
     key = jax.random.split(jax.random.PRNGKey(seed), worlds)
     q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)

@@ -24,7 +24,6 @@ import copy
 import time
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 
@@ -90,15 +89,13 @@ def warp_batch(built: BuiltModel, worlds: int, settle: int = 25, seed: int = 0,
     if edit is not None:
         mjm = copy.deepcopy(mjm)
         edit(mjm)
-    contacts, rows = backend.per_world_sizes(mjm)
+    naconmax, njmax = backend.buffer_sizes(mjm, worlds, row_margin)
     mjd = mujoco.MjData(mjm)
     mujoco.mj_resetDataKeyframe(mjm, mjd, 0)
     m = mjw.put_model(mjm)
     m.opt.graph_conditional = False
     m.opt.warn_overflow = backend.overflow_warnings()
-    d = mjw.put_data(mjm, mjd, nworld=worlds, njmax=max(int(row_margin * rows), 8),
-                     naconmax=worlds * max(backend.CONTACT_MARGIN * contacts,
-                                           backend.MIN_CONTACTS_PER_WORLD))
+    d = mjw.put_data(mjm, mjd, nworld=worlds, njmax=njmax, naconmax=naconmax)
     ctrl = np.random.default_rng(seed).uniform(size=(worlds, mjm.nu)).astype(np.float32)
     d.ctrl.assign(ctrl)
     _steps(m, d, settle)
@@ -254,36 +251,15 @@ def flatten_trace(trace: dict, steps: int, prefix: str = "", depth: int = 0) -> 
 def bridge_rate(built: BuiltModel, worlds: int, steps: int, mode: str, seed: int = 0) -> dict:
     """Physics steps/s of `mjx.step` in a jitted scan of `steps` (compile apart) under Warp's
     JAX graph `mode`; an error (a mode the platform lacks) is the row, not the end."""
-    try:
-        return {"mode": mode, **_bridge_rate(built, worlds, steps, mode, seed)}
-    except Exception as err:  # noqa: BLE001 - the mode's failure is the measurement
-        return {"mode": mode, "error": f"{type(err).__name__}: {str(err)[:300]}"}
-
-
-def _bridge_rate(built: BuiltModel, worlds: int, steps: int, mode: str, seed: int) -> dict:
     import warp as wp
 
-    from mjxfoot.bench import _timed_twice
-    from mjxfoot.mjx_import import mjx
+    from mjxfoot.bench import mjx_steps_per_second
 
-    model = physics_model(built, "warp")
-    mx = backend.put_model(model, "warp", f"variant {built.variant!r}",
-                           graph_mode=getattr(wp.JaxCallableGraphMode, mode))
-    template = backend.make_data(model, "warp", worlds)
-    q0 = jnp.asarray(built.model.key_qpos[0], jnp.float32)
-    keys = jax.random.split(jax.random.PRNGKey(seed), worlds)
-    init = jax.jit(jax.vmap(lambda k: template.replace(
-        qpos=q0, ctrl=jax.random.uniform(k, (model.nu,)))))
-
-    @jax.jit
-    def run(d):
-        step = jax.vmap(lambda x: mjx.step(mx, x))
-        return jax.lax.scan(lambda d, _: (step(d), None), d, None, length=steps)[0]
-
-    d, first_s, run_s = _timed_twice(run, init(keys))
-    return {"worlds": worlds, "steps": steps, "steps_per_s": worlds * steps / run_s,
-            "run_s": run_s, "compile_s": max(first_s - run_s, 0.0),
-            "finite": bool(jnp.all(jnp.isfinite(d.qpos)))}
+    try:
+        return {"mode": mode, **mjx_steps_per_second(
+            built, worlds, steps, seed, "warp", getattr(wp.JaxCallableGraphMode, mode))}
+    except Exception as err:  # noqa: BLE001 - the mode's failure is the measurement
+        return {"mode": mode, "error": f"{type(err).__name__}: {str(err)[:300]}"}
 
 
 def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: tuple[str, ...],

@@ -58,8 +58,13 @@ def test_row_margin_sizes_the_row_buffer(built):
 @needs_warp
 def test_profile_on_a_cpu_times_launches_and_names_what_needs_a_gpu():
     saved = []
-    out = wpp.run_warp_profile("rigid", (WORLDS,), 1, ("graph", "events"), saved.append)
+    out = wpp.run_warp_profile("rigid", (WORLDS,), 1, ("graph", "events", "bridge"),
+                               saved.append)
     assert [(r["conditional"], r["graph"]) for r in out["graph"]] == [(False, False)] * 2
     assert all(r["finite"] for r in out["graph"])
     assert "needs a GPU" in out["events"][0]["error"]
+    bridge = {r["mode"]: r for r in out["bridge"]}
+    assert set(bridge) == set(wpp.BRIDGE_MODES)
+    assert "not supported for JAX CPU" in bridge["WARP"]["error"]  # Warp's own graphs: CUDA
+    assert bridge["JAX"]["finite"] and bridge["JAX"]["steps_per_s"] > 0  # MJX's CPU default
     assert saved and saved[-1] is out

@@ -137,8 +137,15 @@ def make_data(model: mujoco.MjModel, impl: str, worlds: int = 1, like=None):
     if like is not None:
         naconmax, njmax = like._impl.naconmax, like._impl.njmax
     else:
-        contacts, rows = per_world_sizes(model)
-        naconmax = worlds * max(CONTACT_MARGIN * contacts, MIN_CONTACTS_PER_WORLD)
-        njmax = max(ROW_MARGIN * rows, 8)
+        naconmax, njmax = buffer_sizes(model, worlds)
     return mjx.make_data(model, impl="warp", naconmax=naconmax, njmax=njmax)
+
+
+def buffer_sizes(model: mujoco.MjModel, worlds: int,
+                 row_margin: float = ROW_MARGIN) -> tuple[int, int]:
+    """Warp's (contacts for all `worlds`, constraint rows per world) for `model`: the JAX
+    backend's per-world sizes with their margins (`row_margin` rows)."""
+    contacts, rows = per_world_sizes(model)
+    return (worlds * max(CONTACT_MARGIN * contacts, MIN_CONTACTS_PER_WORLD),
+            max(int(row_margin * rows), 8))
 

@@ -245,11 +245,13 @@ def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
             f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
 
 
-def to_mjx(built: BuiltModel, impl: str = "jax"):
-    """The MJX model of a built variant on backend `impl` (`mjxfoot.model.backend`); raises
-    UnsupportedFeatureError for flex-native or a feature the backend lacks."""
+def to_mjx(built: BuiltModel, impl: str = "jax", graph_mode=None):
+    """The MJX model of a built variant on backend `impl` (`mjxfoot.model.backend`; warp's
+    `graph_mode` there); raises UnsupportedFeatureError for flex-native or a feature the backend
+    lacks."""
     check_mjx_supported(built.model, f"variant {built.variant!r}")
-    return backend.put_model(physics_model(built, impl), impl, f"variant {built.variant!r}")
+    return backend.put_model(physics_model(built, impl), impl, f"variant {built.variant!r}",
+                             graph_mode)
 
 
 def physics_model(built: BuiltModel, impl: str = "jax") -> mujoco.MjModel:
