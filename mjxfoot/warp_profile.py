@@ -161,18 +161,22 @@ def graph_rate(m, d, steps: int, conditional: bool = False) -> dict:
             "contacts": int(d.nacon.numpy()[0]), "njmax": int(d.njmax)}
 
 
-def block_dim_rate(built: BuiltModel, worlds: int, steps: int, field: str | None = None,
-                   value: int | None = None) -> dict:
-    """`graph_rate` of a fresh batch (a batch stepped on loses contacts as its worlds fall, and
-    runs faster for it) with `m.block_dim.<field> = value`; a value Warp rejects is the row."""
-    row = {"field": field or "(defaults)", "value": value}
+def _error(err: Exception) -> dict:
+    return {"error": f"{type(err).__name__}: {str(err)[:300]}"}
+
+
+def fresh_rate(built: BuiltModel, worlds: int, steps: int, block_dim: dict | None = None,
+               **batch) -> dict:
+    """`graph_rate` of a fresh batch (`warp_batch(**batch)`; a batch stepped on loses contacts
+    as its worlds fall, and runs faster for it), with `block_dim` fields set on its Model; what
+    Warp rejects (or the card's memory) is an error row."""
     try:
-        m, d = warp_batch(built, worlds)
-        if field is not None:
+        m, d = warp_batch(built, worlds, **batch)
+        for field, value in (block_dim or {}).items():
             setattr(m.block_dim, field, value)
-        return {**row, **graph_rate(m, d, steps)}
-    except Exception as err:  # noqa: BLE001 - the value's failure is the row
-        return {**row, "error": f"{type(err).__name__}: {str(err)[:300]}"}
+        return graph_rate(m, d, steps)
+    except Exception as err:  # noqa: BLE001 - the setting's failure is the row
+        return _error(err)
 
 
 def block_dim_agreement(built: BuiltModel, field: str, value: int, worlds: int = 64) -> dict:
@@ -259,7 +263,7 @@ def bridge_rate(built: BuiltModel, worlds: int, steps: int, mode: str, seed: int
         return {"mode": mode, **mjx_steps_per_second(
             built, worlds, steps, seed, "warp", getattr(wp.JaxCallableGraphMode, mode))}
     except Exception as err:  # noqa: BLE001 - the mode's failure is the measurement
-        return {"mode": mode, "error": f"{type(err).__name__}: {str(err)[:300]}"}
+        return {"mode": mode, **_error(err)}
 
 
 def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: tuple[str, ...],
@@ -272,55 +276,56 @@ def run_warp_profile(variant: str, worlds: tuple[int, ...], steps: int, parts: t
     count."""
     import warp as wp
 
-    built = built_variant(variant, flex_edges)
+    built, n = built_variant(variant, flex_edges), worlds[0]
     out = {"variant": variant, "flex_edges": flex_edges, "device": str(wp.get_device()),
            "jax_device": str(jax.devices()[0].device_kind), "mujoco": mujoco.__version__,
            "warp": wp.__version__, "graph": [], "rows": [], "settings": [], "block_dims": [],
            "events": [], "bridge": []}
-    for n in worlds if "graph" in parts else ():
+
+    def add(part: str, row: dict) -> None:
+        out[part].append(row)
+        save(out)
+
+    if "graph" in parts:
+        _graph_part(built, worlds, steps, lambda row: add("graph", row))
+    for margin in row_margins if "rows" in parts else ():
+        add("rows", {"row_margin": margin, **fresh_rate(built, n, steps, row_margin=margin)})
+    for name, edit in SETTINGS.items() if "settings" in parts else ():
+        add("settings", {"setting": name, **fresh_rate(built, n, steps, edit=edit)})
+    if "block_dims" in parts:
+        _block_dims_part(built, n, steps, lambda row: add("block_dims", row))
+    if "events" in parts:
+        cuda = wp.get_device().is_cuda
+        out["events"] = event_profile(*warp_batch(built, n), steps) if cuda else \
+            [{"error": "event_profile times CUDA events: it needs a GPU"}]
+        save(out)
+    for mode in BRIDGE_MODES if "bridge" in parts else ():
+        add("bridge", bridge_rate(built, n, steps, mode))
+    return out
+
+
+def _graph_part(built: BuiltModel, worlds: tuple[int, ...], steps: int, add) -> None:
+    """At each world count one batch, timed without and with the conditional solver loop; out
+    of the card's memory ends the sweep."""
+    for n in worlds:
         try:
             m, d = warp_batch(built, n)
             for conditional in (False, True):
-                out["graph"].append(graph_rate(m, d, steps, conditional))
-                save(out)
+                add(graph_rate(m, d, steps, conditional))
             del m, d
-        except Exception as err:  # noqa: BLE001 - out of device memory ends the world sweep
-            out["graph"].append({"worlds": n, "error": f"{type(err).__name__}: {str(err)[:300]}"})
-            save(out)
-            break
-    for margin in row_margins if "rows" in parts else ():
-        m, d = warp_batch(built, worlds[0], row_margin=margin)
-        out["rows"].append({"row_margin": margin, **graph_rate(m, d, steps)})
-        save(out)
-        del m, d
-    for name, edit in SETTINGS.items() if "settings" in parts else ():
-        try:
-            m, d = warp_batch(built, worlds[0], edit=edit)
-            out["settings"].append({"setting": name, **graph_rate(m, d, steps)})
-            del m, d
-        except Exception as err:  # noqa: BLE001 - a setting Warp rejects is the row
-            out["settings"].append({"setting": name,
-                                    "error": f"{type(err).__name__}: {str(err)[:300]}"})
-        save(out)
-    if "block_dims" in parts:
-        out["block_dims"].append(block_dim_rate(built, worlds[0], steps))
-        save(out)
-        for field, value in ((f, v) for f, values in BLOCK_DIMS.items() for v in values):
-            row = block_dim_rate(built, worlds[0], steps, field, value)
-            if "error" not in row:
-                row.update(block_dim_agreement(built, field, value))
-            out["block_dims"].append(row)
-            out["block_dims"].append(block_dim_rate(built, worlds[0], steps))  # drift check
-            save(out)
-    if "events" in parts and not wp.get_device().is_cuda:
-        out["events"] = [{"error": "event_profile times CUDA events: it needs a GPU"}]
-    elif "events" in parts:
-        m, d = warp_batch(built, worlds[0])
-        out["events"] = event_profile(m, d, steps)
-        save(out)
-        del m, d
-    if "bridge" in parts:
-        for mode in BRIDGE_MODES:
-            out["bridge"].append(bridge_rate(built, worlds[0], steps, mode))
-            save(out)
-    return out
+        except Exception as err:  # noqa: BLE001 - the largest batch that fits is the answer
+            add({"worlds": n, **_error(err)})
+            return
+
+
+def _block_dims_part(built: BuiltModel, worlds: int, steps: int, add) -> None:
+    """The defaults, then each BLOCK_DIMS value with its qacc agreement, each followed by the
+    defaults again (the card's drift between rows)."""
+    add({"field": "(defaults)", "value": None, **fresh_rate(built, worlds, steps)})
+    for field, value in ((f, v) for f, values in BLOCK_DIMS.items() for v in values):
+        row = {"field": field, "value": value,
+               **fresh_rate(built, worlds, steps, block_dim={field: value})}
+        if "error" not in row:
+            row.update(block_dim_agreement(built, field, value))
+        add(row)
+        add({"field": "(defaults)", "value": None, **fresh_rate(built, worlds, steps)})
