@@ -4,8 +4,9 @@
 # ../shared does not travel to the device: copy ../shared/models/ms-human-700 to
 # .devshared/models/ (ignored through .git/info/exclude) and carry it. For IMPL=warp (MuJoCo
 # Warp), carry the pack of benchmarks/gpu_bundle.sh instead: [".devpack1"] in the machine's first
-# call (enough for IMPL=jax), [".devpack2"] in the next (while warm), [".devpack3"] after it if
-# the pack has a third part, then nothing (gpu_env.sh).
+# call, then [".devpack2"], [".devpack3"], ... one a call while warm (.devpack1/base.parts and
+# warp.parts say how many pieces each stream has; IMPL=jax once the base is whole, warp once
+# every part has come; gpu_env.sh), then nothing.
 # Each part has its own time limit and saves after every measurement, so a cut keeps results;
 # a part cut by its limit gets SIGABRT, so the log ends with every thread's Python stack (faulthandler).
 set -uo pipefail
