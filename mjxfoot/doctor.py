@@ -1,7 +1,8 @@
 """`mjxfoot doctor`: one line per check of the installation, a fix for each problem, exit 1 if any.
 
 Checks: the JAX backend actually in use (a GPU that JAX does not use is a problem), jax / jaxlib /
-CUDA plugin versions, mujoco and mujoco-mjx at the pinned 3.17.0, the persistent compilation
+CUDA plugin versions, mujoco-core and mujoco-mjx at the pinned 4.2.0 (and warp-lang 1.20 where
+installed), the persistent compilation
 cache (location, entries, and a write-then-hit probe in two fresh processes), the MS-Human-700
 model and its checksum, free device memory.
 """
@@ -16,7 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-PINNED_MUJOCO = "3.17.0"
+PINNED_MUJOCO = "4.2.0"
+PINNED_WARP = "1.20.0"  # the version mujoco-mjx 4.2 pins for impl=warp
 PROBE = """
 import json, jax, jax.numpy as jnp
 from mjxfoot.jax_setup import setup_jax
@@ -65,13 +67,23 @@ def check_versions() -> tuple[bool, str]:
 
 
 def check_mujoco() -> tuple[bool, str]:
-    mj, mjx = _version("mujoco"), _version("mujoco-mjx")
-    line = f"mujoco {mj}, mujoco-mjx {mjx}"
-    if mj != mjx or mj != PINNED_MUJOCO:
-        return False, (line + f" - must both be {PINNED_MUJOCO} (MJX and the C library disagree "
-                       f"on tendon wrapping otherwise): pip install mujoco=={PINNED_MUJOCO} "
-                       f"mujoco-mjx=={PINNED_MUJOCO}")
-    return True, line
+    import mujoco
+
+    core, mjx, meta = _version("mujoco-core"), _version("mujoco-mjx"), _version("mujoco")
+    loaded = mujoco.__version__
+    line = f"mujoco {loaded} (mujoco-core {core}, mujoco-mjx {mjx})"
+    fix = (f"pip install mujoco-core=={PINNED_MUJOCO} mujoco-mjx=={PINNED_MUJOCO}"
+           + (" && pip uninstall mujoco" if meta and meta != PINNED_MUJOCO else ""))
+    if loaded != PINNED_MUJOCO or core != PINNED_MUJOCO or mjx != PINNED_MUJOCO:
+        return False, (line + f" - must all be {PINNED_MUJOCO} (MJX and the C library disagree "
+                       f"on tendon wrapping and flex contacts otherwise): {fix}")
+    if meta and meta != PINNED_MUJOCO:  # an older `mujoco` wheel shares the package folder
+        return False, line + f" - the `mujoco` package {meta} shadows mujoco-core: {fix}"
+    warp = _version("warp-lang")
+    if warp and warp != PINNED_WARP:
+        return False, (line + f", warp-lang {warp} - impl=warp needs warp-lang {PINNED_WARP}: "
+                       f"pip install warp-lang=={PINNED_WARP}")
+    return True, line + (f", warp-lang {warp}" if warp else ", no warp-lang (impl=warp off)")
 
 
 def check_cache() -> tuple[bool, str]:

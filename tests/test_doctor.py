@@ -11,9 +11,24 @@ def test_doctor_passes_here(model_dir):
 
 
 def test_doctor_reports_mismatched_mujoco(monkeypatch):
-    monkeypatch.setattr(doctor, "_version", lambda d: {"mujoco": "3.17.0"}.get(d, "4.0.0"))
+    versions = {"mujoco-core": "4.2.0", "mujoco-mjx": "3.17.0", "warp-lang": "1.20.0"}
+    monkeypatch.setattr(doctor, "_version", versions.get)
     ok, line = doctor.check_mujoco()
-    assert not ok and "pip install mujoco==3.17.0 mujoco-mjx==3.17.0" in line
+    assert not ok and "pip install mujoco-core==4.2.0 mujoco-mjx==4.2.0" in line
+
+
+def test_doctor_reports_an_old_mujoco_wheel_beside_the_core(monkeypatch):
+    versions = {"mujoco-core": "4.2.0", "mujoco-mjx": "4.2.0", "mujoco": "3.17.0"}
+    monkeypatch.setattr(doctor, "_version", versions.get)
+    ok, line = doctor.check_mujoco()
+    assert not ok and "shadows mujoco-core" in line and "pip uninstall mujoco" in line
+
+
+def test_doctor_reports_the_wrong_warp(monkeypatch):
+    versions = {"mujoco-core": "4.2.0", "mujoco-mjx": "4.2.0", "warp-lang": "1.18.0"}
+    monkeypatch.setattr(doctor, "_version", versions.get)
+    ok, line = doctor.check_mujoco()
+    assert not ok and "pip install warp-lang==1.20.0" in line
 
 
 def test_doctor_flags_cpu_fallback_with_a_gpu(monkeypatch):

@@ -13,7 +13,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjxfoot import cli, config_io
+from mjxfoot import cli, config_io, doctor
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.errors import MjxfootError
@@ -81,7 +81,7 @@ def test_run_folder_holds_config_meta_logs_and_policy(ppo_runs):
     assert cfg == whole.cfg
     meta = json.loads((run_dir / "meta.json").read_text())
     assert meta["learner"] == "ppo" and meta["obs_size"] == whole.env.obs_size
-    assert meta["code_version"] and meta["versions"]["mujoco"] == "3.17.0"
+    assert meta["code_version"] and meta["versions"]["mujoco"] == doctor.PINNED_MUJOCO
     assert len(meta["dynsyn_group_of"]) == 100
     lines = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert lines[0]["perf/compile_s"] >= 0

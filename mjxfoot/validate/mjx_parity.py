@@ -1,6 +1,6 @@
 """MJX against MuJoCo C on the same compiled model: tendon lengths over poses, and rollouts.
 
-MS-Human-700's 100 muscle paths wrap around spheres and cylinders with side sites; MJX 3.17 must
+MS-Human-700's 100 muscle paths wrap around spheres and cylinders with side sites; MJX must
 agree with the matching MuJoCo C library on their lengths, or every muscle force is off.
 """
 
