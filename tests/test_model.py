@@ -74,8 +74,9 @@ def test_sole_replaces_rigid_contact(built):
         assert m.geom_contype[m.geom(n).id] == 0 and m.geom_conaffinity[m.geom(n).id] == 0
 
 
-def test_flex_native_fails_loudly_in_mjx(built):
-    with pytest.raises(UnsupportedFeatureError, match="flex"):
+def test_flex_native_fails_loudly_on_mjx_jax(built):
+    """MJX's JAX backend has no flex: the native foot is refused by name, with the way out."""
+    with pytest.raises(UnsupportedFeatureError, match="no flex.*impl=warp"):
         to_mjx(built["flex-native"])
     to_mjx(built["flex"])  # the MJX-ready foot goes through
 
@@ -90,18 +91,30 @@ def test_cli_build_and_bad_model_dir(model_dir, tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
-def test_bench_refuses_a_variant_mjx_cannot_run(built, capsys):
-    """flex-native is MuJoCo C only: named for MJX, bench says so before timing anything, and
-    the library's constraint sizes refuse it as `to_mjx` does."""
+def test_bench_refuses_a_variant_the_backend_cannot_run(built, capsys):
+    """flex-native on MJX's JAX backend: bench says so before timing anything (and points to
+    impl=warp), and the library's constraint sizes refuse it as `to_mjx` does; on warp they are
+    the bound Warp's buffers are sized with."""
     from mjxfoot.bench import constraint_sizes
     from mjxfoot.cli import main
-    from mjxfoot.errors import UnsupportedFeatureError
 
     assert main(["bench", "--variants", "rigid,flex-native", "--worlds", "2"]) == 2
     err = capsys.readouterr().err
-    assert "flex-native cannot run in MJX" in err and "rigid, flex" in err
+    assert "flex-native cannot run on jax" in err and "--impl warp" in err
     with pytest.raises(UnsupportedFeatureError, match="flex"):
         constraint_sizes(built["flex-native"])
+    sizes = constraint_sizes(built["flex-native"], "warp")
+    m = built["flex-native"].model
+    assert sizes["contacts"] >= m.nflexvert and sizes["constraint_rows"] > m.nflexedge
+
+
+def test_train_refuses_flex_native_on_jax_before_building(capsys):
+    from mjxfoot.cli import main
+
+    assert main(["train", "--stage", "flex-native", "--preset", "tiny", "--set",
+                 "env.impl=jax", "--run-dir", "/nonexistent/never"]) == 2
+    err = capsys.readouterr().err
+    assert "env.variant='flex-native' does not run on env.impl='jax'" in err
 
 
 def _c_rollout(model, steps=200, seed=0):
@@ -110,14 +123,16 @@ def _c_rollout(model, steps=200, seed=0):
     d = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, d, 0)
     rng = np.random.default_rng(seed)
+    contacts = 0
     for k in range(steps):
         if k % 10 == 0:
             d.ctrl[:] = rng.uniform(0, 1, model.nu)
         mujoco.mj_step(model, d)
-    return d
+        contacts = max(contacts, d.ncon)
+    return d, contacts
 
 
-@pytest.mark.parametrize("variant", ["rigid", "flex"])
+@pytest.mark.parametrize("variant", ["rigid", "flex", "flex-native"])
 def test_mjx_model_is_lean_with_the_same_dynamics(built, variant):
     """What MJX gets drops the drawing-only geoms and marker sites, and nothing else: the same
     bodies, joints, tendons and actuators, and a MuJoCo C rollout identical bit for bit."""
@@ -127,8 +142,7 @@ def test_mjx_model_is_lean_with_the_same_dynamics(built, variant):
         assert getattr(lean, size) == getattr(full, size), size
     np.testing.assert_array_equal(lean.body_mass, full.body_mass)
     np.testing.assert_array_equal(lean.key_qpos, full.key_qpos)
-    a, b = _c_rollout(full), _c_rollout(lean)
-    assert a.ncon > 0
+    (a, touched), (b, _) = _c_rollout(full), _c_rollout(lean)
+    assert touched > 0
     np.testing.assert_array_equal(a.qpos, b.qpos)
     np.testing.assert_array_equal(a.ten_length, b.ten_length)
-    assert built["flex-native"].mjx_model is None

@@ -2,7 +2,8 @@
 
 - `rigid`: MS-Human-700's own foot contacts (skin capsules of calcaneus and toes).
 - `flex`: the deformable foot from MJX-supported parts (`flex_mjx`); runs in MJX and MuJoCo C.
-- `flex-native`: the paper's flexcomp foot (`flex_native`); MuJoCo C only, the reference.
+- `flex-native`: the paper's flexcomp foot (`flex_native`), the reference: MuJoCo C, and MJX's
+  Warp backend (MuJoCo Warp simulates MuJoCo's native flex; MJX's JAX backend has no flex).
 
 All three have the same 36 skeletal joints and 100 muscles in the same order; `BuiltModel` carries
 the index masks that separate the flex DoFs from the skeletal ones.
@@ -13,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
@@ -29,7 +31,10 @@ from mjxfoot.paths import MODELS
 
 VARIANTS = ("rigid", "flex", "flex-native")
 MJX_VARIANTS = ("rigid", "flex")
-"""What MJX simulates: `flex-native` is MuJoCo C only (MJX has no flex)."""
+"""What every MJX backend simulates."""
+IMPL_VARIANTS = {"jax": MJX_VARIANTS, "warp": VARIANTS, "c": VARIANTS}
+"""What each physics backend simulates: MJX's JAX backend has no flex, so `flex-native` runs in
+MuJoCo Warp or MuJoCo C."""
 MESH_DIR = MODELS
 FOOT_MESH_FILE = "foot_{side}.obj"
 
@@ -55,7 +60,7 @@ class BuiltModel:
     meshes: dict  # side -> FootMesh (flex variants only)
     mjx_model: mujoco.MjModel | None = None
     """What MJX simulates: `model` without its visual-only geoms and the sites no tendon passes
-    (`lean_model`); None for flex-native. Bodies, joints, actuators and tendons keep their ids;
+    (`lean_model`). Bodies, joints, actuators and tendons keep their ids;
     geom and site ids differ, so MuJoCo C code (analysis, rendering) uses `model`."""
 
     @property
@@ -195,8 +200,8 @@ def build(
                 add_native_foot(spec, side, meshes[side], path.resolve(), place.pos, place.quat,
                                 foot)
     model = spec.compile()
-    lean = lean_model(spec, model) if variant != "flex-native" else None
-    for m in (model, lean) if lean is not None else (model,):
+    lean = lean_model(spec, model)
+    for m in (model, lean):
         m.key_qpos[:] = 0.0
         m.key_qpos[:, _indices(model, skeletal)[0]] = rigid.key_qpos
     return BuiltModel(variant, model, *_indices(model, skeletal), meshes, lean)
@@ -222,34 +227,100 @@ def lean_model(spec: mujoco.MjSpec, model: mujoco.MjModel) -> mujoco.MjModel:
                                                     mujoco.mjtWrap.mjWRAP_CYLINDER))
     keep_sites |= {int(s) for s in model.wrap_prm[cylinder_or_sphere] if s >= 0}  # side sites
     keep_geoms = set(wraps[cylinder_or_sphere])
-    for k, site in enumerate(list(lean.sites)):
-        if k not in keep_sites:
-            lean.delete(site)
-    for k, geom in enumerate(list(lean.geoms)):
-        if k not in keep_geoms and not (model.geom_contype[k] or model.geom_conaffinity[k]):
-            lean.delete(geom)
-    return lean.compile()
+    drop, spec_names = set(), {"geom": [], "site": []}
+    for kind, elements, keep in (("site", lean.sites, lambda k: k in keep_sites),
+                                 ("geom", lean.geoms, lambda k: k in keep_geoms or bool(
+                                     model.geom_contype[k] or model.geom_conaffinity[k]))):
+        for k, element in enumerate(elements):
+            if not element.name:  # a name to find it by in the XML, removed again below
+                element.name = f"{_UNNAMED}{kind}{k}"
+            spec_names[kind].append(element.name)
+            if not keep(k):
+                drop.add((kind, element.name))
+    # the XML is compiled from a string: asset files resolve against the model's own folder
+    base = Path(lean.modelfiledir or ".")
+    lean.meshdir, lean.texturedir = str(base / lean.meshdir), str(base / lean.texturedir)
+    out = mujoco.MjModel.from_xml_string(_without(lean.to_xml(), drop))
+    kept = {"geom": [k for k in range(model.ngeom) if ("geom", spec_names["geom"][k]) not in drop],
+            "site": [k for k in range(model.nsite) if ("site", spec_names["site"][k]) not in drop]}
+    _copy_exact(model, out, kept)
+    return out
 
 
-def check_mjx_supported(model: mujoco.MjModel, name: str = "model") -> None:
-    """Fail loudly on model features MJX's JAX backend would drop or get wrong."""
+_UNNAMED = "_lean_"
+
+
+def _copy_exact(full: mujoco.MjModel, lean: mujoco.MjModel, kept: dict) -> None:
+    """The full model's float values into the lean one: the XML prints numbers short, and the
+    lean model must step exactly as the full one. Geoms and sites map by the kept ids; every
+    other element keeps its id."""
+    for name in dir(lean):
+        value = getattr(lean, name, None)
+        if (not isinstance(value, np.ndarray) or value.dtype != np.float64
+                or name == "wrap_prm"):  # side-site ids, which the lean model renumbers
+            continue
+        source = np.asarray(getattr(full, name))
+        kind = name.split("_")[0]
+        if kind in kept:
+            if value.shape[0] == len(kept[kind]):
+                value[:] = source[kept[kind]]
+        elif source.shape == value.shape:
+            value[:] = source
+    for field in ("meaninertia", "meanmass", "meansize", "extent", "center"):
+        setattr(lean.stat, field, getattr(full.stat, field))
+
+
+def _without(xml: str, drop: set) -> str:
+    """The MJCF without the (tag, name) elements in `drop` and the meshes no geom uses any more.
+    MjSpec.delete would do the same one element at a time, at 20 ms each in MuJoCo 4.2 (over a
+    minute for MS-Human-700's 2,800); the XML takes a second."""
+    root = ElementTree.fromstring(xml)
+    for parent in root.iter():
+        for child in list(parent):
+            if (child.tag, child.get("name")) in drop:
+                parent.remove(child)
+            elif child.get("name", "").startswith(_UNNAMED):
+                del child.attrib["name"]
+    used = {g.get("mesh") for g in root.iter("geom")}
+    for asset in root.iter("asset"):
+        for mesh in asset.findall("mesh"):
+            if mesh.get("name") not in used:
+                asset.remove(mesh)
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+def check_variant_impl(variant: str, impl: str, error=MjxfootError) -> None:
+    """Before anything is compiled: the variant exists and the backend simulates it."""
+    if variant not in VARIANTS:
+        raise error(f"env.variant={variant!r}: choose one of {VARIANTS}")
+    if impl in IMPL_VARIANTS and variant not in IMPL_VARIANTS[impl]:
+        raise error(f"env.variant={variant!r} does not run on env.impl={impl!r} (MJX's JAX "
+                    "backend has no flex): use env.impl=warp (MuJoCo Warp) or env.impl=c "
+                    "(MuJoCo C)")
+
+
+def check_mjx_supported(model: mujoco.MjModel, name: str = "model", impl: str = "jax") -> None:
+    """Fail loudly on model features the MJX backend `impl` would drop or get wrong: any flex on
+    the JAX backend (it has none); for both, what MJX ignores or lacks in MuJoCo C's step. The
+    flex features MuJoCo Warp lacks it refuses itself (`backend.put_model` says so)."""
     problems = []
-    if model.nflex:
-        problems.append(f"{model.nflex} flex object(s) (use the 'flex' variant, not 'flex-native')")
+    if model.nflex and impl != "warp":
+        problems.append(f"{model.nflex} flex object(s): MJX's JAX backend has no flex (use the "
+                        "'flex' variant, or impl=warp, where MuJoCo Warp simulates native flex)")
     if model.opt.noslip_iterations:
         problems.append("noslip solver iterations (MJX ignores them; set noslip_iterations=0)")
-    if np.any(model.geom_condim > 3):
+    if np.any(model.geom_condim > 3) or np.any(model.flex_condim > 3):
         problems.append("contacts with condim > 3 (torsional/rolling friction)")
     if problems:
         raise UnsupportedFeatureError(
-            f"{name} cannot run in MJX faithfully: " + "; ".join(problems))
+            f"{name} cannot run in MJX ({impl}) faithfully: " + "; ".join(problems))
 
 
 def to_mjx(built: BuiltModel, impl: str = "jax", graph_mode=None):
     """The MJX model of a built variant on backend `impl` (`mjxfoot.model.backend`; warp's
-    `graph_mode` there); raises UnsupportedFeatureError for flex-native or a feature the backend
-    lacks."""
-    check_mjx_supported(built.model, f"variant {built.variant!r}")
+    `graph_mode` there); raises UnsupportedFeatureError for a feature the backend lacks
+    (`flex-native` on the JAX backend)."""
+    check_mjx_supported(built.model, f"variant {built.variant!r}", impl)
     return backend.put_model(physics_model(built, impl), impl, f"variant {built.variant!r}",
                              graph_mode)
 
