@@ -35,9 +35,10 @@ def _timed_twice(run, *args):
     return second, first_s, time.perf_counter() - t0
 
 
-def constraint_sizes(built: BuiltModel) -> dict:
-    """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows."""
-    check_mjx_supported(built.model, f"variant {built.variant!r}")  # as `to_mjx` does
+def constraint_sizes(built: BuiltModel, impl: str = "jax") -> dict:
+    """Per-world sizes that set MJX's cost: DoFs, candidate contacts, constraint rows (for a
+    flex model, the bound Warp's buffers are sized with: `backend.flex_sizes`)."""
+    check_mjx_supported(built.model, f"variant {built.variant!r}", impl)  # as `to_mjx` does
     contacts, rows = backend.per_world_sizes(physics_model(built))
     return {"nv": int(built.model.nv), "contacts": contacts, "constraint_rows": rows,
             "equality_rows": int(built.model.neq)}
@@ -94,12 +95,12 @@ def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=MJ
     run cut short by a time limit keeps what it measured."""
     out = {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
            "jax": jax.__version__, "mujoco": mujoco.__version__, "mjx": {}, "c": {}}
-    for variant in ("rigid", "flex", "flex-native"):
+    for variant in ("rigid", "flex", "flex-native") if c_seconds > 0 else ():
         out["c"][variant] = c_steps_per_second(build(variant), c_seconds)
     save(out)
     for variant in variants:
         built = build(variant)
-        rows = out["mjx"][variant] = [constraint_sizes(built)]
+        rows = out["mjx"][variant] = [constraint_sizes(built, impls[-1])]
         for impl in impls:
             for n in worlds:
                 try:
@@ -111,9 +112,10 @@ def run_bench(worlds: tuple[int, ...], steps: int, c_seconds: float, variants=MJ
                     break
                 finally:
                     save(out)
-    if "flex" in out["mjx"]:
-        best = max((r.get("steps_per_s", 0) for r in out["mjx"]["flex"][1:]), default=0)
-        out["flex_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]
+    for variant in ("flex", "flex-native"):  # batched MJX over the paper's foot in MuJoCo C
+        if variant in out["mjx"] and out["c"]:
+            best = max((r.get("steps_per_s", 0) for r in out["mjx"][variant][1:]), default=0)
+            out[f"{variant}_over_native_c"] = best / out["c"]["flex-native"]["steps_per_s"]
     return out
 
 

@@ -302,12 +302,17 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert "the tracking reward r_q (k = 2) pays" in text
 
 
-def test_analyze_refuses_mjx_for_flex_native():
-    from mjxfoot.analysis.analyze import choose_engine
+def test_analyze_runs_flex_native_in_mjx_through_warp_only(monkeypatch):
+    from mjxfoot.analysis import analyze
+    from mjxfoot.errors import MjxfootError
+    from mjxfoot.model import backend
 
-    with pytest.raises(ValueError, match="MuJoCo C only"):
-        choose_engine("mjx", "flex-native")
-    assert choose_engine("auto", "flex-native") == "c"
+    monkeypatch.setattr(backend, "warp_installed", lambda: False)
+    with pytest.raises(MjxfootError, match="needs MuJoCo Warp"):
+        analyze.choose_engine("mjx", "flex-native")
+    assert analyze.choose_engine("auto", "flex-native") == "c"
+    monkeypatch.setattr(backend, "warp_installed", lambda: True)
+    assert analyze.choose_engine("mjx", "flex-native") == "mjx"
 
 
 def test_replay_of_a_recorded_trajectory_reproduces_its_kinetics(model_dir):

@@ -37,16 +37,18 @@ def policies_for(policy_arg: str, variants: list[str]) -> dict[str, str]:
 
 def choose_engine(engine: str, variant: str) -> str:
     """`auto`: MJX on a GPU, MuJoCo C on a CPU (MJX's flex foot is slow there); flex-native
-    exists in MuJoCo C only."""
-    if variant == "flex-native":
-        if engine == "mjx":
-            raise ValueError("flex-native runs in MuJoCo C only: use --engine c or auto")
-        return "c"
-    if engine != "auto":
-        return engine
+    runs in MJX through MuJoCo Warp only."""
     import jax
 
-    return "mjx" if jax.default_backend() == "gpu" else "c"
+    from mjxfoot.model.backend import warp_installed
+
+    if variant == "flex-native" and engine == "mjx" and not warp_installed():
+        raise MjxfootError("--variant flex-native --engine mjx needs MuJoCo Warp (MJX's JAX "
+                           "backend has no flex): pip install 'mjxfoot[warp]', or --engine c")
+    if engine != "auto":
+        return engine
+    gpu = jax.default_backend() == "gpu"
+    return "mjx" if gpu and (variant != "flex-native" or warp_installed()) else "c"
 
 
 def episodes_for(policy, variant: str, engine: str, episodes: int, steps: int | None,

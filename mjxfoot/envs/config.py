@@ -24,7 +24,8 @@ class RewardWeights:
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     variant: str = "rigid"
-    """'rigid' or 'flex' (flex-native is MuJoCo C only)."""
+    """'rigid', 'flex' (the deformable foot from parts every backend simulates) or 'flex-native'
+    (MuJoCo's own flexcomp foot: impl 'warp' or 'c'; MJX's JAX backend has no flex)."""
     impl: str = "jax"
     """Physics backend: 'jax' (MJX's JAX backend), 'warp' (MuJoCo Warp) or 'c' (MuJoCo C through
     a host callback; `mjxfoot.model.backend`). The presets take this machine's

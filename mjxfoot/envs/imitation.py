@@ -23,7 +23,7 @@ from mjxfoot.envs.config import FLEX_EDGES, EnvConfig
 from mjxfoot.envs.reference import from_clip, ground, lookup, phase
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
-from mjxfoot.model.build import build, physics_model, to_mjx
+from mjxfoot.model.build import build, check_variant_impl, physics_model, to_mjx
 from mjxfoot.model.c_backend import CData, CPhysics
 from mjxfoot.model.foot_params import FlexMjxParams
 from mjxfoot.retarget.clip import load_clip
@@ -76,10 +76,12 @@ class ImitationEnv:
 
     def __init__(self, config: EnvConfig = EnvConfig(), model_dir=None, mjx_model: bool = True):
         """`mjx_model=False` skips the MJX model: the observation and reward code then serves
-        MuJoCo C data (`mjxfoot.play`), which is how `flex-native` runs a policy."""
+        MuJoCo C data (`mjxfoot.play`)."""
         self.config = config
-        self.built = build(config.variant, model_dir=model_dir, flex=flex_params(config))
         backend.check_impl(config.impl)
+        if mjx_model:
+            check_variant_impl(config.variant, config.impl, ConfigError)
+        self.built = build(config.variant, model_dir=model_dir, flex=flex_params(config))
         self.c = config.impl == "c" and mjx_model  # MuJoCo C through a host callback
         self.physics = CPhysics(physics_model(self.built), config.substeps) if self.c else None
         self.mx = to_mjx(self.built, config.impl) if mjx_model and not self.c else None

@@ -23,6 +23,7 @@ import io
 
 import jax
 import mujoco
+import numpy as np
 
 from mjxfoot.errors import MjxfootError, UnsupportedFeatureError
 
@@ -57,7 +58,7 @@ def check_impl(impl: str) -> None:
         raise MjxfootError(f"impl={impl!r}: choose one of {IMPLS}")
     if impl == "warp" and not warp_installed():
         raise MjxfootError("impl='warp' needs NVIDIA Warp: pip install 'mjxfoot[warp]' "
-                           "(warp-lang 1.18, the version mujoco-mjx 3.17 pins), or use impl=jax")
+                           "(warp-lang 1.20, the version mujoco-mjx 4.2 pins), or use impl=jax")
 
 
 @functools.cache
@@ -118,13 +119,39 @@ def _quiet_warp() -> None:
 
 @functools.cache  # MjModel hashes by identity
 def per_world_sizes(model: mujoco.MjModel) -> tuple[int, int]:
-    """(candidate contacts, constraint rows) per world, as the JAX backend allocates them."""
+    """(candidate contacts, constraint rows) per world, as the JAX backend allocates them; for a
+    model with flex (which the JAX backend cannot take) the bound of `flex_sizes`."""
+    if model.nflex:
+        return flex_sizes(model)
     from mjxfoot.mjx_import import mjx
 
     jax_model = copy.deepcopy(model)
     jax_model.opt.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     d = mjx.make_data(mjx.put_model(jax_model))
     return int(d._impl.contact.dist.shape[0]), int(d._impl.efc_J.shape[0])
+
+
+EQ_ROWS = {int(mujoco.mjtEq.mjEQ_CONNECT): 3, int(mujoco.mjtEq.mjEQ_WELD): 6,
+           int(mujoco.mjtEq.mjEQ_JOINT): 1, int(mujoco.mjtEq.mjEQ_TENDON): 1,
+           int(mujoco.mjtEq.mjEQ_DISTANCE): 1}
+FLEX_EQ = (int(mujoco.mjtEq.mjEQ_FLEX), int(mujoco.mjtEq.mjEQ_FLEXSTRAIN),
+           int(mujoco.mjtEq.mjEQ_FLEXVERT))
+
+
+def flex_sizes(model: mujoco.MjModel) -> tuple[int, int]:
+    """An upper bound of a flex model's (contacts, constraint rows) per world: every flex vertex
+    on the floor at once (one contact each), four points per pair of colliding geoms, every
+    equality row (a flex equality one per edge), every limit, and the pyramidal cone's
+    2 (condim - 1) rows per contact."""
+    can = model.geom_contype[:, None] & model.geom_conaffinity[None, :]
+    pairs = int(np.triu((can | can.T) > 0, 1).sum())
+    contacts = int(model.nflexvert) + 4 * pairs
+    eq = sum(int(model.flex_edgenum[model.eq_obj1id[i]]) if int(model.eq_type[i]) in FLEX_EQ
+             else EQ_ROWS[int(model.eq_type[i])] for i in range(model.neq))
+    condim = int(max(model.geom_condim.max(initial=1), model.flex_condim.max(initial=1)))
+    rows = (eq + int(model.jnt_limited.sum()) + int(model.tendon_limited.sum())
+            + contacts * max(2 * (condim - 1), 1))
+    return contacts, rows
 
 
 def make_data(model: mujoco.MjModel, impl: str, worlds: int = 1, like=None):
@@ -146,6 +173,8 @@ def buffer_sizes(model: mujoco.MjModel, worlds: int,
     """Warp's (contacts for all `worlds`, constraint rows per world) for `model`: the JAX
     backend's per-world sizes with their margins (`row_margin` rows)."""
     contacts, rows = per_world_sizes(model)
+    if model.nflex:  # `flex_sizes` is a bound already
+        return worlds * max(contacts, MIN_CONTACTS_PER_WORLD), max(rows, 8)
     return (worlds * max(CONTACT_MARGIN * contacts, MIN_CONTACTS_PER_WORLD),
             max(int(row_margin * rows), 8))
 

@@ -101,5 +101,8 @@ def resolve(preset: str = "paper", variant: str | None = None, learner: str | No
         from mjxfoot.model.backend import default_impl
 
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, impl=default_impl()))
+    from mjxfoot.model.build import check_variant_impl
+
+    check_variant_impl(cfg.env.variant, cfg.env.impl, config_io.ConfigError)
     cfg.learner_config  # noqa: B018 (validates the learner name)
     return cfg

@@ -1,6 +1,6 @@
 """Recipes: the shipped policies' training as named chains of runs, one command each.
 
-The closest-tracking stage 1, `stage1_rigid_h100`, was trained in three runs, each warm-started
+The closest-tracking stage 1, `stage1_rigid`, was trained in three runs, each warm-started
 from the last (docs/results.md, "Stage 1 on one H100 alone"). First from scratch at a loose
 tracking scale, k_q = 0.5: at the paper's 2, r_q pays 0.001 of its 1 at an early policy's 13-36
 deg errors and so carries next to no gradient (docs/training_log.md, 2026-12-16). Then at the
@@ -34,6 +34,9 @@ SCRATCH_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=0.5", "env.max_track
 TRACKING_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=2.0", "env.max_tracking_rms=0.4",
                 "ppo.desired_kl=0.03")
 HIP_WEIGHTED_5 = "env.joint_pos_weights=mtp_angle=0,hip_flexion=5,knee_angle=3,ankle_angle=3"
+STAGE_VARIANTS = {"rigid": ("rigid",), "flex": ("flex", "flex-native")}
+"""The variants a recipe's stage trains: stage 2 on the emulated foot or on MuJoCo's own flex
+(`--stage flex-native`, MuJoCo Warp or MuJoCo C)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +58,7 @@ class Recipe:
 
 
 RECIPES = {
-    # stage1_rigid_h100: 84.5 M steps, 1,075 s of iterations on one H100 (2026-12-22)
+    # stage1_rigid: 84.5 M steps, 1,075 s of iterations on one H100 (2026-12-22)
     "stage1": Recipe("rigid", (
         Phase("1-scratch", SCRATCH_ENV, ("total_steps=26214400", "eval_every=50")),
         Phase("2-kq2", TRACKING_ENV + ("ppo.critic_warmup_iterations=5",),
@@ -64,7 +67,7 @@ RECIPES = {
               ("total_steps=28835840", "eval_every=25")),
     )),
     # flex-kq2w3-h100's run with the r_q weights stage 1's recipe ends with; from
-    # stage1_rigid_h100: all three targets after 1.31 M steps, 70.6 s on one H200 (2026-12-23)
+    # stage1_rigid: all three targets after 1.31 M steps, 70.6 s on one H200 (2026-12-23)
     "stage2": Recipe("flex", (
         Phase("1-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
               ("total_steps=10000000", "eval_every=10")),
@@ -105,17 +108,25 @@ def resolve_init(init_from):
 
 def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: bool = False,
         overrides: tuple[str, ...] = (), init_from=None, model_dir=None, progress: bool = True,
-        max_iterations: int | None = None, max_seconds: float | None = None) -> dict:
+        max_iterations: int | None = None, max_seconds: float | None = None,
+        variant: str | None = None) -> dict:
     """Train the recipe's phases in order into `run_dir`, each from the last; stop where a phase
-    is cut (`max_seconds`, `max_iterations` of each phase, a signal) so `resume` goes on there."""
+    is cut (`max_seconds`, `max_iterations` of each phase, a signal) so `resume` goes on there.
+    `variant`: one of the stage's `STAGE_VARIANTS` (default the stage's own)."""
     from mjxfoot.rl import loop
 
     recipe, run_dir = get(name), Path(run_dir)
     if learner not in (None, "ppo"):
         raise ConfigError(f"recipe {name!r} trains with PPO, as its measured runs did; train "
                           f"{learner} without a recipe (--recipe none)")
+    if variant not in (None, *STAGE_VARIANTS[recipe.stage]):
+        raise ConfigError(f"recipe {name!r} trains {STAGE_VARIANTS[recipe.stage]}, not "
+                          f"{variant!r}")
     record = run_dir / RECIPE_FILE
     state = load_json(record) if record.exists() else None
+    if state is not None and variant not in (None, state.get("variant", recipe.stage)):
+        raise ConfigError(f"--resume: {run_dir} trains {state.get('variant', recipe.stage)!r}, "
+                          f"not {variant!r}; resume it without --stage, or choose a new --run-dir")
     if state is not None and not resume:
         raise ConfigError(f"{run_dir} already holds a {state['recipe']!r} recipe: pass --resume "
                           "to continue it, or choose a new --run-dir (nothing was overwritten)")
@@ -129,9 +140,9 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
         if recipe.needs_init and init_from is None:
             raise ConfigError(f"recipe {name!r} starts from a stage-1 policy: pass --init-from "
                               "(a run folder or a policy export, e.g. models/policies/"
-                              "stage1_rigid_h100.npz)")
+                              "stage1_rigid.npz)")
         # the preset and start are the recipe's: a resume on another machine keeps them
-        state = {"recipe": name, "preset": preset,
+        state = {"recipe": name, "preset": preset, "variant": variant or recipe.stage,
                  "init_from": None if init_from is None else str(init_from),
                  "phases": [p.name for p in recipe.phases], "done": []}
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -146,8 +157,8 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
         left = None if max_seconds is None else max_seconds - (time.monotonic() - start)
         if left is not None and left <= 0:
             break
-        one = _phase_run(phase, state["preset"], recipe.stage, folder, previous, overrides,
-                         model_dir)
+        one = _phase_run(phase, state["preset"], state.get("variant", recipe.stage), folder,
+                         previous, overrides, model_dir)
         last = loop.train(one, max_iterations=max_iterations, progress=progress,
                           max_seconds=left)
         result[phase.name] = {"env_steps": one.env_steps, "train_wall_s": round(one.wall_s, 1),
