@@ -1,5 +1,5 @@
-"""Command line: `mjxfoot train | retarget | validate-flex | validate-mjx | validate-solver |
-bench | foot-mesh | build`."""
+"""Command line: `mjxfoot train | eval | analyze | retarget | validate-flex | validate-mjx |
+validate-tendons | validate-solver | bench | foot-mesh | build | ...` (`mjxfoot --help`)."""
 
 from __future__ import annotations
 
@@ -83,6 +83,7 @@ def cmd_validate_mjx(args) -> dict:
     from mjxfoot.validate.mjx_parity import rollout_report, tendon_report
 
     setup_jax()
+    _check_mjx_variants(args.variants, args.impl)
     out = {}
     for variant in args.variants.split(","):
         built = build(variant, model_dir=args.model_dir)
@@ -90,6 +91,22 @@ def cmd_validate_mjx(args) -> dict:
             out[f"{variant}/{impl}"] = {
                 "tendons": tendon_report(built.mjx_model, args.poses, impl=impl),
                 "rollout": rollout_report(built.mjx_model, args.steps, impl=impl)}
+    return out
+
+
+def cmd_validate_tendons(args) -> dict:
+    import numpy as np
+
+    from mjxfoot.model.build import build
+    from mjxfoot.retarget.clip import load_clip
+    from mjxfoot.validate.tendon_paths import tendon_path_report
+
+    built = build("rigid", model_dir=args.model_dir)  # the tendons are the same in every variant
+    clip = load_clip(args.clip, built.skeletal_joint_names)
+    gait = np.repeat(built.mjx_model.key_qpos[:1], len(clip.qpos), axis=0)
+    gait[:, built.skeletal_qpos] = clip.qpos
+    out = tendon_path_report(built.mjx_model, gait, args.poses, args.samples, args.seed)
+    out["clip"], out["all_pass"] = str(args.clip), out["pass"]
     return out
 
 
@@ -106,16 +123,20 @@ def cmd_validate_solver(args) -> dict:
     return out
 
 
-def _check_mjx_variants(variants: str) -> None:
-    """Up front, before minutes of MuJoCo C timing: every --variants entry must run in MJX."""
-    from mjxfoot.model.build import MJX_VARIANTS
+def _check_mjx_variants(variants: str, impls: str = "jax") -> None:
+    """Up front, before minutes of MuJoCo C timing: every --variants entry must run on every
+    --impl backend."""
+    from mjxfoot.model.build import IMPL_VARIANTS, VARIANTS
 
-    bad = [v for v in variants.split(",") if v not in MJX_VARIANTS]
-    if bad:
-        raise MjxfootError(
-            f"bench --variants {variants}: {', '.join(bad)} cannot run in MJX (choose from "
-            f"{', '.join(MJX_VARIANTS)}); flex-native is MuJoCo C only, and every plain `bench` "
-            "run already times it in MuJoCo C beside rigid and flex")
+    for impl in impls.split(","):
+        ok = IMPL_VARIANTS.get(impl, ())
+        bad = [v for v in variants.split(",") if v not in ok]
+        if bad:
+            raise MjxfootError(
+                f"--variants {variants} --impl {impl}: {', '.join(bad)} "
+                + (f"is not a variant ({', '.join(VARIANTS)})" if set(bad) - set(VARIANTS)
+                   else f"cannot run on {impl} (it runs {', '.join(ok)}); flex-native runs in "
+                   "MuJoCo Warp: --impl warp"))
 
 
 def cmd_bench(args) -> dict:
@@ -123,7 +144,7 @@ def cmd_bench(args) -> dict:
     from mjxfoot.jax_setup import setup_jax
 
     setup_jax()
-    _check_mjx_variants(args.variants)
+    _check_mjx_variants(args.variants, args.impl)
     worlds = tuple(int(w) for w in args.worlds.split(","))
     save = (lambda r: _write_quiet(r, args.out)) if args.out else (lambda r: None)
     if args.sweep:
@@ -294,11 +315,13 @@ def _train_recipe(args) -> dict:
     from mjxfoot.rl import recipe
 
     stage = recipe.get(args.recipe).stage
-    if args.stage not in (None, stage):
-        raise ConfigError(f"--recipe {args.recipe} trains stage {stage}, not --stage "
+    if args.stage not in (None, *recipe.STAGE_VARIANTS[stage]):
+        raise ConfigError(f"--recipe {args.recipe} trains stage {stage} "
+                          f"({', '.join(recipe.STAGE_VARIANTS[stage])}), not --stage "
                           f"{args.stage}")
     out = recipe.run(args.recipe, args.preset, args.run_dir or f"runs/{args.recipe}-"
                      f"{args.preset}", learner=args.learner, resume=args.resume,
+                     variant=args.stage,
                      overrides=tuple(args.set), init_from=args.init_from,
                      model_dir=args.model_dir, progress=not args.no_progress,
                      max_iterations=args.max_iterations,
@@ -477,9 +500,19 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--model-dir", default=None)
     s.add_argument("--poses", type=int, default=64)
     s.add_argument("--steps", type=int, default=50)
-    s.add_argument("--variants", default="rigid", help="comma-separated: rigid, flex")
+    s.add_argument("--variants", default="rigid",
+                   help="comma-separated: rigid, flex, flex-native (impl warp)")
     s.add_argument("--impl", default="jax", help="MJX backend(s), comma-separated: jax, warp")
     s.set_defaults(fn=cmd_validate_mjx)
+    s = sub.add_parser("validate-tendons",
+                       help="jumps in muscle-tendon length along the gait and one-joint sweeps")
+    s.add_argument("--clip", default="models/clips/opensim_walk.npz",
+                   help="the gait whose frames are checked and swept from")
+    s.add_argument("--poses", type=int, default=64, help="random in-range poses swept from")
+    s.add_argument("--samples", type=int, default=181, help="samples of each joint's range")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--model-dir", default=None)
+    s.set_defaults(fn=cmd_validate_tendons)
     s = sub.add_parser("validate-solver",
                        help="cheaper solver settings against a converged solve (MuJoCo C)")
     s.add_argument("--model-dir", default=None)
@@ -545,7 +578,7 @@ def parser() -> argparse.ArgumentParser:
                    help="--train: the learner preset whose networks and batch are timed")
     s.set_defaults(fn=cmd_bench)
     s = sub.add_parser("train", help="train a walking policy (stage 1 rigid, stage 2 flex)")
-    s.add_argument("--stage", choices=("rigid", "flex"), default=None,
+    s.add_argument("--stage", choices=("rigid", "flex", "flex-native"), default=None,
                    help="the model variant (default: the preset's, rigid)")
     s.add_argument("--preset", choices=("auto", "tiny", "paper"), default="auto",
                    help="auto: paper on a GPU, tiny on a CPU")
@@ -573,8 +606,9 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(fn=cmd_train)
     s = sub.add_parser("eval", help="evaluate a policy export: falls, RMSE per joint, speed")
     s.add_argument("--policy", required=True, help="policy.npz or a run folder")
-    s.add_argument("--variant", choices=("rigid", "flex"), default=None,
-                   help="default: the variant the policy was trained on")
+    s.add_argument("--variant", choices=("rigid", "flex", "flex-native"), default=None,
+                   help="default: the variant the policy was trained on (flex-native: MuJoCo C "
+                   "or MuJoCo Warp)")
     s.add_argument("--worlds", type=int, default=64)
     s.add_argument("--steps", type=int, default=None, help="default: the episode length")
     s.add_argument("--seed", type=int, default=0)
@@ -680,7 +714,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--episodes", type=int, default=12)
     s.add_argument("--steps", type=int, default=None, help="default: the episode length")
     s.add_argument("--engine", choices=("auto", "mjx", "c"), default="auto",
-                   help="auto: batched MJX on a GPU, MuJoCo C on a CPU (flex-native: C)")
+                   help="auto: batched MJX on a GPU, MuJoCo C on a CPU (flex-native in MJX: "
+                   "MuJoCo Warp)")
     s.add_argument("--stride", type=int, default=2,
                    help="record every this many physics steps (2: 250 Hz)")
     s.add_argument("--out-dir", default="analysis", help="metrics.json, figures, report.md")
