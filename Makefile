@@ -16,7 +16,7 @@ ARGS ?=
 # one run of the preset and ARGS alone (SAC: RECIPE=none LEARNER=sac).
 RECIPE ?=
 # Stage 2 starts from INIT: the stage-1 run folder, or a policy export such as
-# models/policies/stage1_rigid.npz (add ARGS="--set ppo.critic_warmup_iterations=5": it has no critic;
+# models/policies/stage1_rigid.npz (it carries its critic and learning rate;
 # its networks are the paper preset's: PRESET=paper, or --set ppo.actor_hidden=512,256,256)
 INIT ?= $(RUNS)/rigid
 
@@ -45,6 +45,7 @@ test:
 validate:
 	$(BIN)/mjxfoot validate-flex --out out/validate_flex.json
 	$(BIN)/mjxfoot validate-mjx --out out/validate_mjx.json
+	$(BIN)/mjxfoot validate-tendons --out out/validate_tendons.json
 
 bench:
 	$(BIN)/mjxfoot bench --out out/bench.json

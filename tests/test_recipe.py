@@ -1,5 +1,5 @@
 """Recipes (mjxfoot/rl/recipe.py): a shipped policy's chain of runs in one command. The stage-1
-recipe at the paper preset is the shipped stage1_rigid_h100's config; in tiny runs its three
+recipe at the paper preset is the shipped stage1_rigid's config; in tiny runs its three
 phases chain their warm starts, a cut recipe resumes where it stopped, and bad input is refused
 without touching a run."""
 
@@ -37,16 +37,16 @@ def chain(tmp_path_factory):
 
 
 def test_the_stage1_recipe_is_the_shipped_h100_policys_config():
-    """Its last phase at the paper preset resolves to stage1_rigid_h100's env and PPO settings,
+    """Its last phase at the paper preset resolves to stage1_rigid's env and PPO settings,
     and its three budgets add up to that policy's 84.5 M steps, in whole PPO iterations."""
     phases = recipe.RECIPES["stage1"].phases
     cfgs = [resolve("paper", "rigid", "ppo", recipe.phase_overrides(p, "paper", ()))
             for p in phases]
-    shipped = json.loads((CHECKOUT / "models/policies/stage1_rigid_h100.config.json").read_text())
+    shipped = json.loads((CHECKOUT / "models/policies/stage1_rigid.config.json").read_text())
     last = json.loads(json.dumps(config_io.to_dict(cfgs[-1])))
     assert {**last["env"], "impl": None} == {**shipped["env"], "impl": None}
     assert last["ppo"] == shipped["ppo"]
-    policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid_h100.npz")
+    policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid.npz")
     assert sum(c.total_steps for c in cfgs) == (policy.meta["init_env_steps"]
                                                 + policy.meta["env_steps"])
     batch = cfgs[0].ppo.worlds * cfgs[0].ppo.unroll
