@@ -1,12 +1,8 @@
 #!/bin/bash
-# One device-tool call: install the carried wheels, then the model-stack benchmark.
-# Usage on the GPU machine (carry [".whl", ".devshared"]): bash benchmarks/gpu_run.sh
-# ../shared does not travel to the device: copy ../shared/models/ms-human-700 to
-# .devshared/models/ (ignored through .git/info/exclude) and carry it. For IMPL=warp (MuJoCo
-# Warp), carry the pack of benchmarks/gpu_bundle.sh instead: [".devpack1"] in the machine's first
-# call, then [".devpack2"], [".devpack3"], ... one a call while warm (.devpack1/base.parts and
-# warp.parts say how many pieces each stream has; IMPL=jax once the base is whole, warp once
-# every part has come; gpu_env.sh), then nothing.
+# The GPU benchmark in one command, each part with its own time limit (seconds, 0 skips it):
+#   IMPL=warp RIGID_S=200 FLEX_S=330 NATIVE_S=400 ENV_S=400 bash benchmarks/gpu_run.sh
+# (benchmarks/gpu_env.sh: mujoco, mujoco-mjx and warp-lang must import; OUT: where the JSON
+# and logs go, default /tmp/out).
 # Each part has its own time limit and saves after every measurement, so a cut keeps results;
 # a part cut by its limit gets SIGABRT, so the log ends with every thread's Python stack (faulthandler).
 set -uo pipefail
@@ -32,13 +28,23 @@ if [ "${PROFILE_S:-0}" -gt 0 ]; then  # per-stage step times, then solver settin
 fi
 if [ "${RIGID_S:-200}" -gt 0 ]; then
   timeout -s ABRT -k 10 "${RIGID_S:-200}" python3 -m mjxfoot.cli bench --worlds "${RIGID_WORLDS:-8192,32768}" \
-    --impl "${IMPL:-jax}" --variants rigid --steps 50 --c-seconds 2 --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
+    --impl "${IMPL:-jax}" --variants rigid --steps 50 --c-seconds "${RIGID_C_S:-2}" --out "$OUT/bench_rigid.json" > "$OUT/bench_rigid.log" 2>&1
   echo "rigid rc=$?"; tail -c 1500 "$OUT/bench_rigid.log"
 fi
 if [ "${FLEX_S:-330}" -gt 0 ]; then
   timeout -s ABRT -k 10 "${FLEX_S:-330}" python3 -m mjxfoot.cli bench --worlds "${FLEX_WORLDS:-2048,8192}" \
-    --impl "${IMPL:-jax}" --variants flex --steps 50 --c-seconds 1 --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
+    --impl "${IMPL:-jax}" --variants flex --steps 50 --c-seconds "${FLEX_C_S:-1}" --out "$OUT/bench_flex.json" > "$OUT/bench_flex.log" 2>&1
   echo "flex rc=$?"; tail -c 1500 "$OUT/bench_flex.log"
+fi
+if [ "${NATIVE_S:-0}" -gt 0 ]; then  # MuJoCo's own flex foot, in MuJoCo Warp (impl=warp only)
+  timeout -s ABRT -k 10 "$NATIVE_S" python3 -m mjxfoot.cli bench --worlds "${NATIVE_WORLDS:-2048,4096}" \
+    --impl warp --variants flex-native --steps 50 --c-seconds 2 --out "$OUT/bench_native.json" > "$OUT/bench_native.log" 2>&1
+  echo "flex-native rc=$?"; tail -c 1500 "$OUT/bench_native.log"
+fi
+if [ "${VALIDATE_S:-0}" -gt 0 ]; then  # MuJoCo Warp against MuJoCo C on this card
+  timeout -s ABRT -k 10 "$VALIDATE_S" python3 -m mjxfoot.cli validate-mjx --variants "${VALIDATE_VARIANTS:-rigid,flex,flex-native}" \
+    --impl warp --out "$OUT/validate_mjx.json" > "$OUT/validate_mjx.log" 2>&1
+  echo "validate-mjx rc=$?"; tail -c 1500 "$OUT/validate_mjx.log"
 fi
 if [ "${ENV_S:-0}" -gt 0 ]; then
   timeout -s ABRT -k 10 "$ENV_S" python3 -m mjxfoot.cli bench --env --worlds "${ENV_WORLDS:-4096}" --impl "${ENV_IMPL:-${IMPL:-jax}}" \
