@@ -30,7 +30,8 @@ def from_dict(cls, doc: dict, source: str = "config"):
     if unknown:
         raise ConfigError(f"{source}: unknown {cls.__name__} field(s) {sorted(unknown)}; "
                           f"known: {sorted(names)}")
-    kw = {k: _coerce(hints[k], v, f"{source}.{k}") for k, v in doc.items()}
+    kw = {k: _positive(cls, k, _coerce(hints[k], v, f"{source}.{k}"), f"{source}.{k}")
+          for k, v in doc.items()}
     legacy = {k: v for k, v in getattr(cls, "LEGACY_DEFAULTS", {}).items() if k not in doc}
     return cls(**legacy, **kw)
 
@@ -85,7 +86,18 @@ def _set(cfg, path: list[str], value: str, full: str):
             raise ConfigError(f"override {full!r}: {head!r} is not a section")
         return dataclasses.replace(cfg, **{head: _set(current, path[1:], value, full)})
     tp = typing.get_type_hints(type(cfg))[head]
-    return dataclasses.replace(cfg, **{head: _coerce(tp, value, full)})
+    return dataclasses.replace(cfg, **{head: _positive(type(cfg), head, _coerce(tp, value, full),
+                                                       full)})
+
+
+def _positive(cls, name: str, value, where: str):
+    """A count the config class lists in `POSITIVE` (worlds, steps, ...) must be at least 1:
+    0 or a negative one fails deep inside a compiled program, far from the input."""
+    if name in getattr(cls, "POSITIVE", ()) and not (isinstance(value, int) and value >= 1):
+        default = getattr(cls(), name)
+        raise ConfigError(f"{where}={value!r}: must be a whole number of at least 1 (default "
+                          f"{default}), e.g. {where}={default}")
+    return value
 
 
 def save_json(doc: dict, path: str | os.PathLike) -> None:

@@ -91,3 +91,7 @@ class EnvConfig:
     @classmethod
     def paper(cls, **kw) -> EnvConfig:
         return cls(**kw)
+
+
+EnvConfig.POSITIVE = ("substeps", "episode_steps")
+"""Counts `config_io` checks are at least 1."""

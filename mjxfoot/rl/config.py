@@ -70,6 +70,10 @@ class TrainConfig:
         return getattr(self, self.learner)
 
 
+TrainConfig.POSITIVE = ("total_steps", "keep_checkpoints", "log_every")
+"""Counts `config_io` checks are at least 1."""
+
+
 PRESETS = {"tiny": TrainConfig.tiny, "paper": TrainConfig.paper}
 
 

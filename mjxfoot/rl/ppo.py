@@ -65,6 +65,10 @@ class PPOConfig:
                       "actor_hidden": (32, 32), "critic_hidden": (32, 32), **kw})
 
 
+PPOConfig.POSITIVE = ("worlds", "unroll", "epochs", "minibatches")
+"""Counts `config_io` checks are at least 1."""
+
+
 @struct.dataclass
 class TrainState:
     actor: dict

@@ -59,6 +59,10 @@ class SACConfig:
         return max(1, math.ceil(self.update_ratio * self.worlds * self.unroll / self.batch_size))
 
 
+SACConfig.POSITIVE = ("worlds", "unroll", "batch_size", "buffer_size")
+"""Counts `config_io` checks are at least 1."""
+
+
 @struct.dataclass
 class SACState:
     actor: dict
