@@ -18,3 +18,22 @@ def in_checkout(path: str | os.PathLike) -> Path:
     if not path.exists() and not path.is_absolute() and (CHECKOUT / path).exists():
         return CHECKOUT / path
     return path
+
+
+def make_dir(path: str | os.PathLike, flag: str) -> Path:
+    """Create the folder `flag` names (with its parents), or say in one line why it cannot be:
+    a parent that is a file, a read-only or virtual file system, no permission."""
+    from mjxfoot.errors import MjxfootError
+
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".mjxfoot-write-probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        why = e.strerror or type(e).__name__
+        raise MjxfootError(f"{flag} {path}: cannot write there ({why}"
+                           f"{': ' + str(e.filename) if e.filename else ''}); choose a folder "
+                           "you can write to") from e
+    return path

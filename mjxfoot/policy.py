@@ -168,6 +168,10 @@ class NumpyPolicy:
             raise PolicyFormatError(f"{path}: not a readable policy export ({e}); every "
                                     "checkpoint of `mjxfoot train` writes RUN_DIR/policy.npz"
                                     ) from e
+        if "format" not in arrays and {"qpos", "joint_names"} <= set(arrays):
+            raise PolicyFormatError(f"{path}: a reference clip, not a policy export: give a "
+                                    "policy.npz or a run folder (a clip goes to --set env.clip=... "
+                                    "or --score-clip)")
         if str(arrays.get("format", "")) != FORMAT:
             raise PolicyFormatError(f"{path}: format {arrays.get('format')!r}, expected {FORMAT!r}"
                                     "; resume its run with this mjxfoot to rewrite it")

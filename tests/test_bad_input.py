@@ -17,3 +17,19 @@ def test_a_count_below_one_is_refused_with_its_default(override, tmp_path, capsy
     assert len(err) == 1 and f"{override}: must be a whole number of at least 1" in err[0]
     assert f"e.g. {key}=" in err[0]
     assert not run_dir.exists()  # refused before the run folder or a model is made
+
+
+@pytest.mark.parametrize("where", ["under_a_file", "proc"])
+def test_a_run_dir_that_cannot_be_written_is_one_line(where, tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    run_dir = blocker / "run" if where == "under_a_file" else "/proc/mjxfoot-test/run"
+    assert cli.main(["train", "--preset", "tiny", "--run-dir", str(run_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--run-dir {run_dir}: cannot write there" in err[0], err
+
+
+def test_a_clip_given_as_a_policy_says_what_it_is(capsys):
+    assert cli.main(["eval", "--policy", "models/clips/opensim_walk_cycle.npz"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a reference clip, not a policy export" in err[0]

@@ -24,7 +24,7 @@ from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.imitation import ImitationEnv
 from mjxfoot.errors import MjxfootError
-from mjxfoot.paths import CHECKOUT
+from mjxfoot.paths import CHECKOUT, make_dir
 from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rl import dynsyn, recipe, sharding
 from mjxfoot.rl.checkpoint import Checkpointer, CheckpointError, has_checkpoint
@@ -111,6 +111,8 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
             model_dir=None) -> Run:
     """Build env and learner, then start fresh, warm-start from `init_from`, or resume."""
     run_dir = Path(run_dir)
+    if not resume:  # before anything slow: a folder that cannot be written fails now
+        make_dir(run_dir, "--run-dir")
     init_from = recipe.resolve_init(init_from)  # a recipe's folder: its last phase's run
     mesh = sharding.world_mesh(cfg.devices)
     if mesh.devices.size > 1 and cfg.env.impl != "jax":
@@ -126,7 +128,6 @@ def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,
                            "that run, or choose a new --run-dir (nothing was overwritten)")
     if resume and not has_ckpt:
         raise CheckpointError(f"--resume: {ckpt_dir} has no checkpoint to resume from")
-    run_dir.mkdir(parents=True, exist_ok=True)
     if resume:  # the run's own record decides; --init-from only matters when a run starts
         init_from, init_meta, init_policy = None, None, None
         saved_meta = checkpointer.meta()

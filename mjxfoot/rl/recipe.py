@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from mjxfoot.config_io import ConfigError, load_json, save_json
+from mjxfoot.paths import make_dir
 
 RECIPE_FILE = "recipe.json"
 # the env of the from-scratch runs (rigid-ppo-v4's): a loose tracking scale, a tighter fall on
@@ -145,7 +146,7 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
         state = {"recipe": name, "preset": preset, "variant": variant or recipe.stage,
                  "init_from": None if init_from is None else str(init_from),
                  "phases": [p.name for p in recipe.phases], "done": []}
-        run_dir.mkdir(parents=True, exist_ok=True)
+        make_dir(run_dir, "--run-dir")
         save_json(state, record)
     start, last, result = time.monotonic(), None, {}
     previous = state["init_from"]  # loop.prepare resolves a recipe's folder (resolve_init)
