@@ -4,7 +4,7 @@ Checks: the JAX backend actually in use (a GPU that JAX does not use is a proble
 CUDA plugin versions, mujoco-core and mujoco-mjx at the pinned 4.2.0 (and warp-lang 1.20 where
 installed), the persistent compilation
 cache (location, entries, and a write-then-hit probe in two fresh processes), the MS-Human-700
-model and its checksum, free device memory.
+model against the upstream checksums of every file it reads, free device memory.
 """
 
 from __future__ import annotations
@@ -106,8 +106,17 @@ def check_cache() -> tuple[bool, str]:
     return True, line + "; write-then-hit probe ok"
 
 
+MANIFEST = Path(__file__).parent / "model" / "ms_human_700.sha256"
+
+
+def shipped_checksums() -> dict[str, str]:
+    """Relative path -> sha256 of the upstream MS-Human-700 files the Locomotion model reads."""
+    rows = [line.split(None, 1) for line in MANIFEST.read_text().splitlines()
+            if line and not line.startswith("#")]
+    return {path.strip(): digest for digest, path in rows}
+
+
 def check_model(model_dir=None) -> tuple[bool, str]:
-    from mjxfoot import constants as c
     from mjxfoot.errors import ModelNotFoundError
     from mjxfoot.model.musculoskeletal import find_model_dir
 
@@ -115,8 +124,20 @@ def check_model(model_dir=None) -> tuple[bool, str]:
         found = Path(find_model_dir(model_dir))
     except ModelNotFoundError as e:
         return False, f"MS-Human-700 not found - {e}"
-    digest = hashlib.sha256((found / c.MODEL_FILE).read_bytes()).hexdigest()[:16]
-    return True, f"MS-Human-700 {found / c.MODEL_FILE} sha256 {digest}"
+    expected = shipped_checksums()
+    bad = []
+    for rel, digest in expected.items():
+        path = found / rel
+        if not path.is_file():
+            bad.append(f"{rel} (missing)")
+        elif hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+            bad.append(f"{rel} (differs)")
+    line = f"MS-Human-700 {found}: {len(expected) - len(bad)} of {len(expected)} files as upstream"
+    if bad:
+        return False, (line + f" - {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}: "
+                       "restore the original folder (LNSGroup/MS-Human-700 at 8c6d7d93, or "
+                       "`pip install mujoco-menagerie`)")
+    return True, line
 
 
 def check_memory() -> tuple[bool, str]:

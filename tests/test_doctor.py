@@ -39,3 +39,21 @@ def test_doctor_flags_cpu_fallback_with_a_gpu(monkeypatch):
     assert ok == (jax.default_backend() != "cpu")
     if not ok:
         assert "fell back to the CPU" in line
+
+
+def test_doctor_names_the_model_file_that_differs(model_dir, tmp_path):
+    """A truncated MJCF (which `build` rejects) is named, with the fix; the shipped checksums
+    cover every file the Locomotion model reads."""
+    import shutil
+
+    from mjxfoot.model.musculoskeletal import model_files
+
+    assert set(doctor.shipped_checksums()) == set(model_files(model_dir))
+    copy = tmp_path / "ms-human-700"
+    shutil.copytree(model_dir, copy)
+    xml = copy / "Asset" / "Asset_Lowerbody.xml"
+    xml.write_bytes(xml.read_bytes()[:500])
+    (copy / model_files(model_dir)[-1]).unlink()
+    ok, line = doctor.check_model(copy)
+    assert not ok and "Asset/Asset_Lowerbody.xml (differs)" in line and "(missing)" in line
+    assert "restore the original folder" in line

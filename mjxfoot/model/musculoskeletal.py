@@ -130,3 +130,28 @@ def set_solver(opt, solver: SolverOptions) -> None:
                 "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}[solver.cone]
     opt.timestep = solver.timestep
     opt.tolerance = solver.tolerance
+
+
+def model_files(model_dir: str | os.PathLike | None = None) -> list[str]:
+    """The files the Locomotion model reads, relative to its folder: the MJCF and its includes,
+    followed recursively, and every mesh, texture, height field and skin they name (MuJoCo
+    resolves all of these against the main file's folder)."""
+    from xml.etree import ElementTree
+
+    root = find_model_dir(model_dir)
+    seen, todo, assets = [], [c.MODEL_FILE], []
+    while todo:
+        name = todo.pop(0)
+        if name in seen:
+            continue
+        seen.append(name)
+        try:
+            tree = ElementTree.parse(root / name)
+        except (OSError, ElementTree.ParseError) as err:
+            raise ModelFormatError(f"{root / name}: {err}; restore the original file") from err
+        for el in tree.iter():
+            if el.tag == "include":
+                todo.append(el.get("file"))
+            elif el.tag in ("mesh", "texture", "hfield", "skin") and el.get("file"):
+                assets.append(el.get("file"))
+    return seen + sorted(set(assets))
