@@ -33,3 +33,56 @@ def test_a_clip_given_as_a_policy_says_what_it_is(capsys):
     assert cli.main(["eval", "--policy", "models/clips/opensim_walk_cycle.npz"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a reference clip, not a policy export" in err[0]
+
+
+def _one_line_error(argv, capsys) -> str:
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+@pytest.mark.parametrize("kind", ["empty", "truncated", "random bytes"])
+def test_a_broken_qpos_clip_is_named(kind, tmp_path, capsys):
+    import os
+
+    from mjxfoot.paths import CHECKOUT
+
+    good = (CHECKOUT / "models/clips/opensim_walk_cycle.npz").read_bytes()
+    bad = tmp_path / "clip.npz"
+    bad.write_bytes({"empty": b"", "truncated": good[: len(good) // 2],
+                     "random bytes": os.urandom(4096)}[kind])
+    err = _one_line_error(["retarget", str(bad), "--format", "qpos", "--clip",
+                           str(tmp_path / "out.npz")], capsys)
+    assert f"{bad}: not a readable .npz" in err and "expected a qpos clip" in err
+    assert not (tmp_path / "out.npz").exists()
+
+
+@pytest.fixture
+def trc_lines():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "../shared/data/opensim_walk/markers_walk.trc"
+    if not path.exists():
+        pytest.skip(f"{path} is absent (the shared data)")
+    return path.read_text().splitlines()
+
+
+@pytest.mark.parametrize("kind,message", [
+    ("header only", "a .trc header and no data rows"),
+    ("cut off", "the header says 238 frames, the file has"),
+    ("a short row", "has 118 columns; 41 markers need 125")])
+def test_a_broken_trc_is_named_with_where(kind, message, trc_lines, tmp_path, capsys):
+    head, rows = trc_lines[:5], trc_lines[5:]
+    if kind == "header only":
+        rows = []
+    elif kind == "cut off":
+        rows = rows[:115]
+    else:
+        rows = list(rows)
+        rows[10] = "\t".join(rows[10].split("\t")[:-7])
+    bad = tmp_path / "markers.trc"
+    bad.write_text("\n".join(head + rows) + "\n")
+    err = _one_line_error(["retarget", str(bad), "--format", "trc", "--clip",
+                           str(tmp_path / "out.npz")], capsys)
+    assert str(bad) in err and message in err

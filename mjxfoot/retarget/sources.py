@@ -44,6 +44,7 @@ def read_trc(path: str | os.PathLike, up: str = "y") -> PointTrajectories:
         fps = float(header["DataRate"])
         units = header["Units"].strip().lower()
         n_markers = int(header["NumMarkers"])
+        n_frames = int(header["NumFrames"]) if "NumFrames" in header else None
         names = [n for n in lines[3].split("\t")[2:] if n.strip()]
     except (IndexError, KeyError, ValueError) as err:
         raise InputFormatError(f"{path}: not an OpenSim .trc header (lines 2-4: DataRate, Units, "
@@ -53,10 +54,25 @@ def read_trc(path: str | os.PathLike, up: str = "y") -> PointTrajectories:
     if len(names) != n_markers:
         raise InputFormatError(f"{path}: header says {n_markers} markers, names row has "
                                f"{len(names)}")
-    rows = [r.split("\t") for r in lines[5:] if r.strip()]
+    rows = [(n + 1, r.split("\t")) for n, r in enumerate(lines) if n >= 5 and r.strip()]
+    if not rows:
+        raise InputFormatError(f"{path}: a .trc header and no data rows; the file is empty past "
+                               "line 5 (export the markers again)")
+    if n_frames is not None and len(rows) != n_frames:
+        raise InputFormatError(f"{path}: the header says {n_frames} frames, the file has "
+                               f"{len(rows)} rows: it is cut off or padded; export it again")
     data = np.full((len(rows), n_markers * 3), np.nan)
-    for i, row in enumerate(rows):
-        values = [float(v) if v.strip() else np.nan for v in row[2: 2 + 3 * n_markers]]
+    for i, (line, row) in enumerate(rows):
+        cells = row[2: 2 + 3 * n_markers]
+        extra = [v for v in row[2 + 3 * n_markers:] if v.strip()]
+        if len(row) < 2 + 3 * n_markers - 2 or extra:  # a last marker's trailing gaps may go
+            raise InputFormatError(f"{path}: data row {i + 1} (line {line}) has {len(row)} "
+                                   f"columns; {n_markers} markers need {2 + 3 * n_markers} "
+                                   "(Frame#, Time, X Y Z each)")
+        try:
+            values = [float(v) if v.strip() else np.nan for v in cells]
+        except ValueError as err:
+            raise InputFormatError(f"{path}: data row {i + 1} (line {line}): {err}") from err
         data[i, : len(values)] = values
     pos = data.reshape(len(rows), n_markers, 3) * _UNITS[units]
     return PointTrajectories(_to_z_up(pos, up), tuple(names), fps, f"trc:{path.name}")
@@ -78,12 +94,28 @@ SMPL_JOINTS = (
 )
 
 
+def _open_npz(path: Path, what: str):
+    """np.load of an .npz, or one line that names the file, what is wrong and what it must be."""
+    import zipfile
+
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as err:
+        head = path.read_bytes()[:4]
+        why = ("empty" if not head else "not a zip archive" if head[:2] != b"PK"
+               else f"a damaged archive: {err}")
+        raise InputFormatError(f"{path}: not a readable .npz ({why}); expected {what}") from err
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise InputFormatError(f"{path}: a single .npy array, not an .npz; expected {what}")
+    return z
+
+
 def read_smpl_joints(path: str | os.PathLike, up: str = "y", fps: float | None = None):
     """SMPL joint positions from an `.npz` with `joints` [T, 24, 3] (m) and optional `fps`."""
     path = Path(path)
     if not path.is_file():
         raise InputFormatError(f"SMPL joints file not found: {path}")
-    with np.load(path) as z:
+    with _open_npz(path, "an SMPL joints file: 'joints' [T, 24, 3] and 'fps'") as z:
         if "joints" not in z.files:
             raise InputFormatError(f"{path}: needs a 'joints' array [T, 24, 3]; has {z.files}")
         joints = z["joints"]
@@ -114,7 +146,7 @@ def read_qpos_clip(path: str | os.PathLike, source_model: str | os.PathLike | No
     path = Path(path)
     if not path.is_file():
         raise InputFormatError(f"qpos clip not found: {path}")
-    with np.load(path, allow_pickle=False) as z:
+    with _open_npz(path, "a qpos clip: 'qpos' [T, n], 'fps', 'joint_names'") as z:
         key = "qpos_traj" if "qpos_traj" in z.files else "qpos"
         if key not in z.files:
             raise InputFormatError(f"{path}: needs 'qpos_traj' or 'qpos'; has {z.files}")
