@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -326,7 +327,9 @@ def _train_recipe(args) -> dict:
                      model_dir=args.model_dir, progress=not args.no_progress,
                      max_iterations=args.max_iterations,
                      max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
-    if not out["finished"]:
+    out["stopped_by"] = next((p["stopped_by"] for p in out["phases"].values()
+                              if p.get("stopped_by")), None)
+    if not out["finished"] and not out["stopped_by"]:
         print(f"mjxfoot train: recipe {args.recipe} stopped with {out['done']} done; the same "
               "command with --resume goes on", file=sys.stderr)
     return out
@@ -753,6 +756,10 @@ def main(argv: list[str] | None = None) -> int:
     if result.get("all_pass") is False:
         print(f"mjxfoot: {args.command}: some targets missed (see 'pass')", file=sys.stderr)
         return 1
+    if result.get("stopped_by"):  # a signal stopped training: it is not a finished run
+        print(f"mjxfoot: {args.command}: stopped by {result['stopped_by']} with a checkpoint; "
+              "the same command with --resume goes on", file=sys.stderr)
+        return 128 + int(getattr(signal, result["stopped_by"]))
     return 0
 
 

@@ -86,3 +86,21 @@ def test_a_broken_trc_is_named_with_where(kind, message, trc_lines, tmp_path, ca
     err = _one_line_error(["retarget", str(bad), "--format", "trc", "--clip",
                            str(tmp_path / "out.npz")], capsys)
     assert str(bad) in err and message in err
+
+
+@pytest.mark.parametrize("sig,code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_recipe_stopped_by_a_signal_exits_non_zero_and_says_resume(sig, code, monkeypatch,
+                                                                      tmp_path, capsys):
+    """A recipe cut by Ctrl-C (or a scheduler's SIGTERM) in a phase is not a finished run:
+    128 + the signal, and the line that says how to go on."""
+    from mjxfoot.rl import recipe
+
+    def cut(name, *a, **kw):
+        return {"recipe": name, "finished": False, "done": [], "policy": None,
+                "phases": {"1-scratch": {"stopped_by": sig}}}
+
+    monkeypatch.setattr(recipe, "run", cut)
+    assert cli.main(["train", "--recipe", "stage1", "--preset", "tiny",
+                     "--run-dir", str(tmp_path / "r")]) == code
+    err = capsys.readouterr().err
+    assert f"stopped by {sig} with a checkpoint" in err and "--resume goes on" in err
