@@ -8,7 +8,15 @@ from pathlib import Path
 import jax
 
 CACHE_ENV = "MJXFOOT_JAX_CACHE"
-DEFAULT_CACHE = Path.home() / ".cache" / "mjxfoot" / "jax"
+USER_CACHE = Path.home() / ".cache" / "mjxfoot" / "jax"
+
+
+def default_cache() -> Path:
+    """`.jax_cache/` of the checkout mjxfoot runs from (what `make` uses too, so `mjxfoot doctor`
+    and `make doctor` look at one cache), else the user's cache folder (an installed package)."""
+    from mjxfoot.paths import CHECKOUT
+
+    return CHECKOUT / ".jax_cache" if (CHECKOUT / "pyproject.toml").is_file() else USER_CACHE
 
 
 def setup_jax(cache_dir: str | os.PathLike | None = None) -> Path:
@@ -17,7 +25,7 @@ def setup_jax(cache_dir: str | os.PathLike | None = None) -> Path:
     Matmul precision is set explicitly to float32 ('highest'), not left to the platform default
     (tf32 on recent GPUs), so CPU and GPU runs compute the same function.
     """
-    path = Path(cache_dir or os.environ.get(CACHE_ENV) or DEFAULT_CACHE).expanduser()
+    path = Path(cache_dir or os.environ.get(CACHE_ENV) or default_cache()).expanduser()
     path.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)

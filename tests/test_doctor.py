@@ -57,3 +57,14 @@ def test_doctor_names_the_model_file_that_differs(model_dir, tmp_path):
     ok, line = doctor.check_model(copy)
     assert not ok and "Asset/Asset_Lowerbody.xml (differs)" in line and "(missing)" in line
     assert "restore the original folder" in line
+
+
+def test_doctor_and_make_share_the_checkouts_cache(monkeypatch):
+    """Run from a checkout, the default compilation cache is its `.jax_cache/`, the folder the
+    Makefile names, so `mjxfoot doctor` and `make doctor` check the same cache."""
+    from mjxfoot import jax_setup
+    from mjxfoot.paths import CHECKOUT
+
+    monkeypatch.delenv(jax_setup.CACHE_ENV, raising=False)
+    assert jax_setup.default_cache() == CHECKOUT / ".jax_cache"
+    assert "MJXFOOT_JAX_CACHE ?= $(CURDIR)/.jax_cache" in (CHECKOUT / "Makefile").read_text()
