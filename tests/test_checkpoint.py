@@ -72,3 +72,31 @@ def test_a_warm_start_reads_a_checkpoint_without_a_false_warning(tmp_path, caplo
         raw = Checkpointer(tmp_path / "ckpt").raw_learner()
     np.testing.assert_array_equal(raw["actor"]["params"]["kernel"], np.ones((2, 2)))
     assert not [r for r in caplog.records if "Metadata file" in r.getMessage()], caplog.text
+
+
+def test_a_damaged_newest_checkpoint_resumes_from_the_one_before(model_dir, tmp_path, capsys):
+    """The newest checkpoint's data cut short (a kill or a full disk mid-write): `--resume`
+    says so and goes on from the newest intact one, which then trains on and saves again."""
+    from mjxfoot.envs.config import EnvConfig
+    from mjxfoot.rl import loop
+    from mjxfoot.rl.config import TrainConfig
+    from mjxfoot.rl.ppo import PPOConfig
+
+    cfg = TrainConfig.tiny(env=EnvConfig.tiny(impl="c"), learner="ppo", eval_worlds=0,
+                           ppo=PPOConfig.tiny(worlds=4, unroll=4, epochs=1, minibatches=2),
+                           total_steps=10_000, checkpoint_every_s=0.0, keep_checkpoints=3)
+    run = loop.prepare(cfg, tmp_path / "run", model_dir=model_dir)
+    loop.train(run, max_iterations=3, progress=False)
+    steps = sorted(run.checkpointer.manager.all_steps())
+    assert len(steps) >= 2
+    newest = tmp_path / "run" / "checkpoints" / str(steps[-1]) / "state"
+    data = max((p for p in newest.rglob("*") if p.is_file()), key=lambda p: p.stat().st_size)
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 3])
+    del run
+    resumed = loop.prepare(cfg, tmp_path / "run", resume=True, model_dir=model_dir)
+    err = capsys.readouterr().err
+    assert f"checkpoint {steps[-1]} is damaged" in err and f"from checkpoint {steps[-2]}" in err
+    assert (tmp_path / "run" / "damaged_checkpoints" / str(steps[-1]) / "state").is_dir()
+    assert int(resumed.ts.iteration) == 2
+    loop.train(resumed, max_iterations=1, progress=False)
+    assert int(resumed.ts.iteration) == 3

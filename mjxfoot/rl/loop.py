@@ -12,6 +12,7 @@ import json
 import math
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -255,15 +256,49 @@ def _restore(run: Run, saved: dict) -> None:
                 f"{ours[key]!r}; resume with the run's own config.json")
     fresh_replay = getattr(run.ts, "replay", None)
     template = _saved_learner(run, run.ts)
-    if _saved_impl(saved) == run.cfg.env.impl:
-        ts, run.env_state, loop, _ = run.checkpointer.restore(template, run.env_state,
-                                                              _loop_template())
-    else:  # the learner resumes exactly; the worlds keep `prepare`'s fresh reset
-        ts, loop = run.checkpointer.restore_learner(template, _loop_template())
+    ts, loop = _restore_newest_intact(run, template, _saved_impl(saved) == run.cfg.env.impl)
     if _drops_replay(run):
         ts = ts.replace(replay=fresh_replay)
     run.ts = ts
     run.env_steps, run.wall_s = int(loop["env_steps"]), float(loop["wall_s"])
+
+
+def _restore_newest_intact(run: Run, template, same_backend: bool):
+    """(learner state, loop counters) of the newest checkpoint that restores, the env state too
+    on the same backend (else the worlds keep `prepare`'s fresh reset). A damaged newest one (a
+    kill or a full disk mid-write) is passed over for the one before, and said so; where none
+    restores, the newest one's error is the answer."""
+    ckpt = run.checkpointer
+    steps = sorted(ckpt.manager.all_steps(), reverse=True)
+    first_error = None
+    for step in steps:
+        try:
+            if same_backend:
+                ts, run.env_state, loop, _ = ckpt.restore(template, run.env_state,
+                                                          _loop_template(), step=step)
+            else:
+                ts, loop = ckpt.restore_learner(template, _loop_template(), step=step)
+        except CheckpointError as err:
+            first_error = first_error or err
+            continue
+        if first_error is not None:
+            aside = _set_aside([s for s in steps if s > step], run)
+            print(f"mjxfoot: checkpoint {steps[0]} is damaged ({str(first_error)[:160]}); "
+                  f"resumed from checkpoint {step}, the newest intact one (the damaged one is "
+                  f"kept in {aside})", file=sys.stderr)
+        return ts, loop
+    raise first_error
+
+
+def _set_aside(steps: list[int], run: Run) -> Path:
+    """Move damaged checkpoints out of the manager's folder (kept, not deleted: the run's next
+    saves reuse their step numbers)."""
+    aside = run.run_dir / "damaged_checkpoints"
+    aside.mkdir(exist_ok=True)
+    for step in steps:
+        os.replace(run.checkpointer.directory / str(step), aside / str(step))
+    run.checkpointer.manager.reload()
+    return aside
 
 
 def _saved_impl(saved_meta: dict) -> str:
