@@ -227,22 +227,21 @@ def lean_model(spec: mujoco.MjSpec, model: mujoco.MjModel) -> mujoco.MjModel:
                                                     mujoco.mjtWrap.mjWRAP_CYLINDER))
     keep_sites |= {int(s) for s in model.wrap_prm[cylinder_or_sphere] if s >= 0}  # side sites
     keep_geoms = set(wraps[cylinder_or_sphere])
-    drop, spec_names = set(), {"geom": [], "site": []}
+    drop, kept = set(), {"geom": [], "site": []}
     for kind, elements, keep in (("site", lean.sites, lambda k: k in keep_sites),
                                  ("geom", lean.geoms, lambda k: k in keep_geoms or bool(
                                      model.geom_contype[k] or model.geom_conaffinity[k]))):
         for k, element in enumerate(elements):
             if not element.name:  # a name to find it by in the XML, removed again below
                 element.name = f"{_UNNAMED}{kind}{k}"
-            spec_names[kind].append(element.name)
-            if not keep(k):
+            if keep(k):
+                kept[kind].append(k)
+            else:
                 drop.add((kind, element.name))
     # the XML is compiled from a string: asset files resolve against the model's own folder
     base = Path(lean.modelfiledir or ".")
     lean.meshdir, lean.texturedir = str(base / lean.meshdir), str(base / lean.texturedir)
     out = mujoco.MjModel.from_xml_string(_without(lean.to_xml(), drop))
-    kept = {"geom": [k for k in range(model.ngeom) if ("geom", spec_names["geom"][k]) not in drop],
-            "site": [k for k in range(model.nsite) if ("site", spec_names["site"][k]) not in drop]}
     _copy_exact(model, out, kept)
     return out
 
