@@ -441,8 +441,6 @@ def cmd_render(args) -> dict:
 
 
 def cmd_touch_clip(args) -> dict:
-    from mjxfoot.analysis.events import gait_events
-    from mjxfoot.analysis.human import body_weight_from_plates, load_force_plates
     from mjxfoot.model.build import build
     from mjxfoot.retarget import clearance as cl
     from mjxfoot.retarget import stance as st
@@ -451,36 +449,66 @@ def cmd_touch_clip(args) -> dict:
     if (args.mm is not None and args.mm <= 0) or not 0 <= args.edge < 0.5:
         raise ValueError(f"--mm {args.mm} --edge {args.edge}: give a height above 0 mm and an "
                          "edge from 0 to under 0.5")
-    plates = load_force_plates(args.mot, _columns(args.mot_columns))  # bad input before the build
-    weight = body_weight_from_plates(plates)
-    on = {s: gait_events(plates.vertical[s], plates.dt, weight).stance for s in plates.vertical}
+    if (args.mot is None) != (args.start_s is None):
+        raise ValueError("--mot and --start-s go together: the force plates and the trial time "
+                         "of the clip's first frame (neither: stance from the clip's kinematics)")
+    plates = _touch_plates(args)  # bad input before the build
     clip = load_clip(args.input)
-    try:
-        stance = st.plate_stance(plates.time, on, args.start_s, len(clip.qpos), clip.fps)
-    except ValueError as err:
-        raise ValueError(f"--start-s {args.start_s}: {err}; give the trial time of the clip's "
-                         "first frame") from None
     model = build(args.variant, model_dir=args.model_dir).model
-    contact = args.variant != "rigid"
+    contact, loop = args.variant != "rigid", not args.open
     validate_clip(clip, str(args.input), [model.joint(j).name for j in range(model.njnt)])
-    loop = not args.open
+    stance, force = (_plate_mask(plates, clip, args.start_s) if plates
+                     else (st.kinematic_stance(model, clip, loop), None))
+    offset = (st.root_offset(model, clip, stance, contact) if args.root_offset_mm is None
+              else args.root_offset_mm / 1000.0)
     touched, change = st.touch(model, clip, stance, loop, args.smooth, contact, args.mm,
-                               args.edge)
+                               args.edge, offset)
+    over = (f"{args.mot}'s stances from {args.start_s} s" if plates else
+            "the kinematic stances (Zeni et al. 2008)")
     swing = f", {args.mm} mm up in their swings (edge {args.edge})" if args.mm else ""
     touched = dataclasses.replace(touched, source=(
-        f"{clip.source}; feet held on the floor over {args.mot}'s stances from "
-        f"{args.start_s} s{swing} on the {args.variant} foot's contact geometry (mjxfoot "
-        f"touch-clip, smooth {args.smooth})"))
-    report = st.touch_report(model, clip, touched, stance, loop, contact, args.edge)
-    for side, mm in report["plate_swing_min_mm"].items():
+        f"{clip.source}; root {offset * 1000.0:+.1f} mm, feet held on the floor over {over}"
+        f"{swing} on the {args.variant} foot's contact geometry (mjxfoot touch-clip, smooth "
+        f"{args.smooth})"))
+    report = st.touch_report(model, clip, touched, stance, loop, contact, args.edge, force)
+    for side, mm in report["mask_swing_min_mm"].items():
         if mm is not None and mm < cl.SCUFF_MM:
             print(f"warning: {args.clip}: the {'right' if side == 'r' else 'left'} foot passes "
-                  f"{mm:.1f} mm over the floor in the plates' swing (healthy toe clearance: "
+                  f"{mm:.1f} mm over the floor in the mask's swing (healthy toe clearance: "
                   "about 10-20 mm); a simulated foot scuffs there: give --mm 15", file=sys.stderr)
     return {"clip": str(save_clip(touched, args.clip)), "from": str(args.input),
-            "variant": args.variant, "mot": str(args.mot), "start_s": args.start_s,
+            "variant": args.variant, "stance": "plates" if plates else "kinematic",
+            "mot": None if args.mot is None else str(args.mot), "start_s": args.start_s,
             "min_mm": args.mm, "edge": args.edge, "smooth": args.smooth,
+            "root_offset_mm": round(offset * 1000.0, 2),
             **cl.change_summary(change, loop), **report}
+
+
+def _touch_plates(args):
+    """(plates, body weight N, per-side stance on the plates' samples) of touch-clip's --mot."""
+    if args.mot is None:
+        return None
+    from mjxfoot.analysis.events import gait_events
+    from mjxfoot.analysis.human import body_weight_from_plates, load_force_plates
+
+    plates = load_force_plates(args.mot, _columns(args.mot_columns))
+    weight = body_weight_from_plates(plates)
+    return plates, weight, {s: gait_events(plates.vertical[s], plates.dt, weight).stance
+                            for s in plates.vertical}
+
+
+def _plate_mask(plates, clip, start_s: float):
+    """The plates' stance mask [T, 2] and total vertical force [T] (BW) on the clip's frames."""
+    from mjxfoot.retarget import stance as st
+
+    data, weight, on = plates
+    try:
+        stance = st.plate_stance(data.time, on, start_s, len(clip.qpos), clip.fps)
+    except ValueError as err:
+        raise ValueError(f"--start-s {start_s}: {err}; give the trial time of the clip's "
+                         "first frame") from None
+    return stance, st.plate_force(data.time, data.vertical, weight, start_s, len(clip.qpos),
+                                  clip.fps)
 
 
 def _columns(text: str | None) -> dict | None:
@@ -763,15 +791,18 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--open", action="store_true", help="the clip does not loop")
     s.add_argument("--model-dir", default=None)
     s.set_defaults(fn=cmd_lift_clip)
-    s = sub.add_parser("touch-clip", help="a clip whose feet are on the floor while the force "
-                       "plates' were, by the least smooth change of hip, knee and ankle")
-    s.add_argument("input", help="the clip to change (.npz), cut from the plates' trial")
+    s = sub.add_parser("touch-clip", help="a clip whose feet are on the floor at its own root "
+                       "height while the person's were (force plates or kinematics), by the "
+                       "least smooth change of hip, knee and ankle")
+    s.add_argument("input", help="the clip to change (.npz), cut from the trial")
     s.add_argument("--clip", required=True, help="the clip to write (.npz)")
-    s.add_argument("--mot", required=True, help="the trial's force-plate GRF, OpenSim .mot")
+    s.add_argument("--mot", default=None,
+                   help="the trial's force-plate GRF, OpenSim .mot (default: each foot's "
+                   "stance from the clip's kinematics, Zeni et al. 2008)")
     s.add_argument("--mot-columns", default=None,
                    help="vertical-force columns of --mot: r=COLUMN,l=COLUMN")
-    s.add_argument("--start-s", type=float, required=True,
-                   help="trial time of the clip's first frame (s)")
+    s.add_argument("--start-s", type=float, default=None,
+                   help="with --mot: trial time of the clip's first frame (s)")
     s.add_argument("--variant", choices=("rigid", "flex"), default="rigid",
                    help="whose foot must touch: the rigid capsules or the flex vertex spheres")
     s.add_argument("--mm", type=float, default=None,
@@ -779,6 +810,9 @@ def parser() -> argparse.ArgumentParser:
                    "(as lift-clip; default: swings as they are)")
     s.add_argument("--edge", type=float, default=0.1,
                    help="share of each plate swing at either end left free (with --mm)")
+    s.add_argument("--root-offset-mm", type=float, default=None,
+                   help="move the clip's root height by this much first (default: the mean "
+                   "height of the feet over the plates' stance frames, downwards)")
     s.add_argument("--smooth", type=float, default=300.0,
                    help="weight of the change's frame-to-frame second differences")
     s.add_argument("--open", action="store_true", help="the clip does not loop")

@@ -8,6 +8,7 @@ import pytest
 
 from mjxfoot import constants as c
 from mjxfoot.retarget import clearance as cl
+from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget import stance as st
 from mjxfoot.retarget.clip import load_clip
 
@@ -62,37 +63,70 @@ def plate_mask():
     return st.plate_stance(plates.time, on, START_S, len(load_clip(CLIP).qpos), 100.0)
 
 
+@pytest.fixture(scope="module")
+def plate_force():
+    from mjxfoot.analysis.human import body_weight_from_plates, load_force_plates
+
+    plates = load_force_plates(PLATES)
+    return st.plate_force(plates.time, plates.vertical, body_weight_from_plates(plates), START_S,
+                          len(load_clip(CLIP).qpos), 100.0)
+
+
 @needs_gait2354
-def test_touch_puts_the_feet_down_when_the_plates_do(rigid, plate_mask):
+def test_touch_puts_the_feet_on_the_floor_when_the_plates_do(rigid, plate_mask, plate_force):
     """The Gait2354 cycle on the rigid foot: 2 % double support before, the plates' 25 % after,
-    each foot's stance share within 0.01 of its plate's, by about 1 deg RMS (docs/retargeting.md,
-    'Stance contact')."""
+    each plate stance frame's foot on the floor at the clip's own root height (lowered by
+    `root_offset`), so that grounding frame by frame leaves the root as it is and the centre of
+    mass's implied force follows the plates (docs/retargeting.md, 'Stance contact')."""
     clip = load_clip(CLIP, [rigid.joint(j).name for j in range(rigid.njnt)])
     plates, before = st.mask_shares(plate_mask), st.contact_shares(rigid, clip)
     assert before["double"] < 0.05 and before["r"] < plates["r"] - 0.1
-    touched, change = st.touch(rigid, clip, plate_mask, loop=True)
+    offset = st.root_offset(rigid, clip, plate_mask)
+    assert -0.02 < offset < -0.01  # the clip floats its stance feet about 14 mm on average
+    touched, change = st.touch(rigid, clip, plate_mask, loop=True, clear_mm=15.0, offset=offset)
     after = st.contact_shares(rigid, touched)
     for key in ("r", "l", "double"):
-        assert abs(after[key] - plates[key]) <= 0.012, (key, after, plates)
-    h = cl.swing_heights(rigid, touched)
-    assert (h[plate_mask] <= st.TOUCH_MM / 1000 + 1e-5).all()  # every plate stance frame down
+        assert abs(after[key] - plates[key]) <= 0.002, (key, after, plates)
+    low = st.floor_heights(rigid, touched)
+    assert (low[plate_mask] <= st.TOUCH_MM / 1000 + 1e-5).all() and low.min() > -1e-5
+    grf = [np.corrcoef(st.implied_grf(rigid, x, True), plate_force)[0, 1] for x in (clip, touched)]
+    assert grf[0] < 0.88 and grf[1] > 0.94, grf
     size = cl.change_summary(change, loop=True)
-    assert 0.3 < size["change_rms_deg"] < 2.0 and size["largest_step_deg"] < 1.5
+    assert 0.3 < size["change_rms_deg"] < 2.0 and size["largest_step_deg"] < 1.0
     moved = [clip.joint_names.index(f"{g}_{s}") for s in c.SIDES for g in c.GAIT_JOINTS]
-    rest = np.setdiff1d(np.arange(len(clip.joint_names)), moved)
+    height = clip.joint_names.index(c.HEIGHT_JOINT)
+    rest = np.setdiff1d(np.arange(len(clip.joint_names)), [*moved, height])
     assert np.array_equal(touched.qpos[:, rest], clip.qpos[:, rest])
+    assert np.allclose(touched.qpos[:, height], clip.qpos[:, height] + offset)
     assert np.allclose(touched.qpos[:, moved] - clip.qpos[:, moved], change)
     assert not np.allclose(touched.qvel[:, moved], clip.qvel[:, moved])
-    assert cl.clearance(rigid, touched, loop=True)["r"]["mid_swing_min_mm"] > 15.0
+    assert cl.clearance(rigid, touched, loop=True)["r"]["mid_swing_min_mm"] > 14.0
 
 
 @needs_gait2354
-def test_touch_with_no_stance_changes_nothing(rigid):
+def test_touch_with_no_stance_off_the_floor_changes_nothing(rigid):
     clip = load_clip(CLIP, [rigid.joint(j).name for j in range(rigid.njnt)])
-    touched, change = st.touch(rigid, clip, np.zeros((len(clip.qpos), 2), bool), loop=True)
-    assert not change.any() and np.array_equal(touched.qpos, clip.qpos)
+    no = np.zeros((len(clip.qpos), 2), bool)
+    touched, change = st.touch(rigid, clip, no, loop=True, offset=0.05)  # 5 cm up: in the air
+    height = clip.joint_names.index(c.HEIGHT_JOINT)
+    assert not change.any() and np.allclose(touched.qpos[:, height], clip.qpos[:, height] + 0.05)
     with pytest.raises(ValueError, match="one .right, left. row per clip frame"):
         st.touch(rigid, clip, np.zeros((3, 2), bool), loop=True)
+
+
+@needs_gait2354
+def test_kinematic_stance_finds_the_plates_events(rigid, plate_mask):
+    """Zeni et al.'s coordinate method on the Gait2354 cycle: each heel strike and toe-off
+    within 3 frames (30 ms) of the plates' (they report 1-2 frames at 60 Hz on markers)."""
+    clip = load_clip(CLIP, [rigid.joint(j).name for j in range(rigid.njnt)])
+    mask = st.kinematic_stance(rigid, clip, loop=True)
+    for j in range(2):
+        for m in (mask, plate_mask):
+            assert len(sig.runs(m[:, j], loop=True)) == 1  # one stance a foot a cycle
+        starts = [np.flatnonzero(np.diff(np.r_[m[-1, j], m[:, j]].astype(int)) == e)[0]
+                  for m in (mask, plate_mask) for e in (1, -1)]
+        assert abs(starts[0] - starts[2]) <= 3 and abs(starts[1] - starts[3]) <= 3, starts
+    assert (mask == plate_mask).mean() > 0.95
 
 
 @needs_gait2354
@@ -104,7 +138,12 @@ def test_touch_clip_cli_writes_the_clip_and_names_a_wrong_start(model_dir, tmp_p
     assert main([*argv, "--clip", str(out), "--out", str(report)]) == 0
     result = json.loads(report.read_text())
     assert result["on_floor"]["double"] > 0.2 > result["on_floor_before"]["double"]
-    assert "touch-clip" in load_clip(out).source
+    assert result["implied_grf_corr"] > 0.94 > result["implied_grf_corr_before"]
+    assert result["stance"] == "plates" and "touch-clip" in load_clip(out).source
+    assert main(["touch-clip", str(CLIP), "--clip", str(out), "--out", str(report)]) == 0
+    result = json.loads(report.read_text())  # no plates: the kinematic stance
+    assert result["stance"] == "kinematic" and "implied_grf_corr" not in result
+    assert result["on_floor"]["double"] > 0.2 and result["grounding_mm"] <= 0.5
     capsys.readouterr()
     bad = ["touch-clip", str(CLIP), "--mot", str(PLATES), "--start-s", "50",
            "--clip", str(tmp_path / "late.npz")]
@@ -115,17 +154,21 @@ def test_touch_clip_cli_writes_the_clip_and_names_a_wrong_start(model_dir, tmp_p
 
 
 @pytest.mark.parametrize("variant", ["rigid", "flex"])
-def test_the_shipped_touched_clips_hold_their_reports(built, variant):
-    """`models/clips/gait2354_cycle_touch15{,_flex}.npz`, made by the commands in their reports:
-    each foot is on the floor as often as the plates' and 15 mm up in their swings."""
-    name = "gait2354_cycle_touch15" + ("_flex" if variant == "flex" else "")
+def test_the_shipped_floor_clips_hold_their_reports(built, variant):
+    """`models/clips/gait2354_cycle_floor{,_flex}.npz`, made by the commands in their reports:
+    each foot is on the floor as often as the plates' and 15 mm up in their swings, and the
+    env's frame-by-frame grounding moves their root by at most 0.5 mm."""
+    name = "gait2354_cycle_floor" + ("_flex" if variant == "flex" else "")
     report = json.loads((CLIP.parent / f"{name}.report.json").read_text())
     model = built[variant].model
     clip = load_clip(CLIP.parent / f"{name}.npz", [model.joint(j).name for j in range(model.njnt)])
     assert st.contact_shares(model, clip, variant == "flex") == report["on_floor"]
     for key in ("r", "l", "double"):
-        assert abs(report["on_floor"][key] - report["on_floor_plates"][key]) <= 0.002
-    assert min(report["plate_swing_min_mm"].values()) >= 15.0 - 0.1
+        assert abs(report["on_floor"][key] - report["on_floor_mask"][key]) <= 0.002
+    assert min(report["mask_swing_min_mm"].values()) >= 15.0 - st.TOUCH_MM - 0.1
+    low = st.floor_heights(model, clip, variant == "flex").min(axis=1)
+    assert np.abs(low).max() * 1000 <= report["grounding_mm"] + 0.05 <= 0.55
+    assert report["implied_grf_corr"] > 0.94 > report["implied_grf_corr_before"]
     assert report["on_floor_before"]["double"] < 0.05 and "touch-clip" in clip.source
 
 

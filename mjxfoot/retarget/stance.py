@@ -5,9 +5,12 @@ segments and foot) put the model's feet down and lift them off at other times th
 on the Gait2354 trial's own inverse kinematics the rigid foot rests on its toe capsule through
 stance, its heel 10-25 mm up, so each heel strike comes 0.10-0.17 s after the force plate's and
 the clip has both feet down (within 1 mm of each other) in 2 % of the cycle (the plates: 25 %).
-`touch` brings a foot down to the other foot's level wherever a stance mask (the trial's force
-plates on the clip's frames) says it is on the floor, by the least smooth change of that leg's
-hip flexion, knee and ankle, as `clearance.lift` does for the swing (docs/retargeting.md,
+Its stance foot also floats 1-22 mm over the floor at the subject's pelvis height, so the env's
+frame-by-frame grounding moves the body up and down by as much within a step, and the vertical
+force that asks of the floor (`implied_grf`) is not the plates'. `touch` puts each foot on the
+floor at the clip's own root height wherever a stance mask (the trial's force plates on the
+clip's frames, or `kinematic_stance`) says it is there, by the least smooth change of that
+leg's hip flexion, knee and ankle, as `clearance.lift` does for the swing (docs/retargeting.md,
 "Stance contact")."""
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from mjxfoot.retarget.clearance import (
 from mjxfoot.retarget.clip import Clip
 
 TOUCH_MM = 0.5
-"""A held foot's lowest point ends at most this far over the other foot's."""
+"""A held foot's lowest point ends at most this far from the floor."""
 CONTEXT_S = 0.1
 """Either side of the frames held down, the change may spread over this much of the clip."""
 TOUCH_HINT = ("check that the stance mask belongs to this clip (--start-s: the trial time of "
@@ -65,16 +68,26 @@ def swing_floor_mm(heights: np.ndarray, stance: np.ndarray, loop: bool,
 
 
 def touch_report(model: mujoco.MjModel, clip: Clip, touched: Clip, stance: np.ndarray,
-                 loop: bool, contact: bool = False, edge: float = LIFT_EDGE) -> dict:
-    """The shares of frames on the floor of the plates, the clip and the touched clip, and the
-    lowest height in the plates' swings before and after."""
+                 loop: bool, contact: bool = False, edge: float = LIFT_EDGE,
+                 plates_bw: np.ndarray | None = None) -> dict:
+    """The shares of frames on the floor of the stance mask, the clip and the touched clip;
+    the lowest height in the mask's swings; the most a frame-by-frame grounding moves the root
+    (mm); with `plates_bw` [T] (the plates' total vertical force on the clip's frames, body
+    weights) the correlation of `implied_grf` with it. Each before and after."""
     before, after = (swing_heights(model, x, contact) for x in (clip, touched))
     down = SWING_MM / 1000.0
-    return {"on_floor_plates": mask_shares(stance),
-            "on_floor_before": mask_shares(before <= down),
-            "on_floor": mask_shares(after <= down),
-            "plate_swing_min_mm_before": swing_floor_mm(before, stance, loop, edge),
-            "plate_swing_min_mm": swing_floor_mm(after, stance, loop, edge)}
+    out = {"on_floor_mask": mask_shares(stance),
+           "on_floor_before": mask_shares(before <= down),
+           "on_floor": mask_shares(after <= down),
+           "mask_swing_min_mm_before": swing_floor_mm(before, stance, loop, edge),
+           "mask_swing_min_mm": swing_floor_mm(after, stance, loop, edge)}
+    for key, x in (("_before", clip), ("", touched)):
+        lowest = floor_heights(model, x, contact).min(axis=1)
+        out["grounding_mm" + key] = round(float(np.abs(lowest).max() * 1000.0), 1)
+        if plates_bw is not None:
+            grf = implied_grf(model, x, loop, contact)
+            out["implied_grf_corr" + key] = round(float(np.corrcoef(grf, plates_bw)[0, 1]), 3)
+    return out
 
 
 def segments(need: np.ndarray, pad: int, loop: bool) -> list[np.ndarray]:
@@ -99,17 +112,57 @@ def mid_swings(stance: np.ndarray, edge: float, loop: bool) -> np.ndarray:
     return out
 
 
+def floor_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
+    """[T, 2] height (m) of the right and left foot's lowest point above the floor at the clip's
+    own root heights (`foot_geoms(model, contact)`)."""
+    bottoms = _foot_bottoms(model, list(clip.joint_names), foot_geoms(model, contact))
+    return np.array([[b.min() for b in bottoms(q)] for q in np.asarray(clip.qpos, np.float64)])
+
+
+def implied_grf(model: mujoco.MjModel, clip: Clip, loop: bool, contact: bool = False,
+                cutoff_hz: float = 6.0) -> np.ndarray:
+    """[T] the total vertical ground force (body weights) the clip asks of the floor once each
+    frame's lowest foot point is put on it, as the env grounds its reference: 1 + z''/g of the
+    centre of mass (low-passed at `cutoff_hz`). A policy that tracks the joints within a few
+    degrees stands its body at those heights, so this is the force curve it can at best make;
+    the subject's force plates are its check."""
+    data = mujoco.MjData(model)
+    key = model.key(c.INIT_KEY).id
+    adr = [model.jnt_qposadr[model.joint(n).id] for n in clip.joint_names]
+    com = np.empty(len(clip.qpos))
+    for i, q in enumerate(np.asarray(clip.qpos, np.float64)):
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com[i] = data.subtree_com[0, 2]
+    z = com - floor_heights(model, clip, contact).min(axis=1)
+    acc = sig.velocities(sig.velocities(z[:, None], clip.fps, loop), clip.fps, loop)[:, 0]
+    return 1.0 + sig.lowpass(acc, clip.fps, cutoff_hz, loop=loop) / -model.opt.gravity[2]
+
+
+def root_offset(model: mujoco.MjModel, clip: Clip, stance: np.ndarray,
+                contact: bool = False) -> float:
+    """The constant root-height change (m) that puts the feet on the floor on average over the
+    mask's stance frames: `touch` then raises and lowers them about equally. A clip grounded by
+    its lowest frames (`Processing.ground`) floats its feet by up to 2 cm elsewhere, where the
+    subject's legs are longer or shorter than the model's."""
+    return -float(floor_heights(model, clip, contact)[np.asarray(stance, bool)].mean())
+
+
 def touch(model: mujoco.MjModel, clip: Clip, stance: np.ndarray, loop: bool,
           smooth: float = 300.0, contact: bool = False, clear_mm: float | None = None,
-          edge: float = LIFT_EDGE) -> tuple[Clip, np.ndarray]:
-    """The clip with each foot's lowest point level with the other foot's (within `TOUCH_MM`)
-    at every frame `stance` [T, 2] (right, left) has it on the floor, and with `clear_mm` each
-    geom of it at least that far over the other foot in the mask's swings (from `edge` of each
-    to `edge` before its end), by the least change of that leg's hip flexion, knee and ankle
-    (`constants.GAIT_JOINTS`) within their ranges, spread over `CONTEXT_S` either side
-    (`smooth`: as in `clearance.lift`); every other joint as it was, velocities following.
-    Heights of `foot_geoms(model, contact)`. Returns the clip and the change [T, 6] (rad; right
-    leg's three, then the left's)."""
+          edge: float = LIFT_EDGE, offset: float = 0.0) -> tuple[Clip, np.ndarray]:
+    """The clip with its root height moved by `offset` (m) and each foot's lowest point on the
+    floor (within `TOUCH_MM`) at every frame `stance` [T, 2] (right, left) has it there, no geom
+    of either foot below the floor, and with `clear_mm` each geom of it at least that far over
+    the floor in the mask's swings (from `edge` of each to `edge` before its end), by the least
+    change of that leg's hip flexion, knee and ankle (`constants.GAIT_JOINTS`) within their
+    ranges, spread over `CONTEXT_S` either side (`smooth`: as in `clearance.lift`); every other
+    joint as it was, velocities following. The root height stays the clip's (the subject's
+    pelvis), so a reference grounded frame by frame (`envs.reference.ground`) keeps it and the
+    body's centre of mass rises and falls as the subject's did. Heights of `foot_geoms(model,
+    contact)`. Returns the clip and the change [T, 6] (rad; right leg's three, then the left's)."""
     names = list(clip.joint_names)
     stance = np.asarray(stance, bool)
     if stance.shape != (len(clip.qpos), 2):
@@ -117,6 +170,7 @@ def touch(model: mujoco.MjModel, clip: Clip, stance: np.ndarray, loop: bool,
                          f"({len(clip.qpos)}, 2)")
     bottoms = _foot_bottoms(model, names, foot_geoms(model, contact))
     qpos = np.array(clip.qpos, np.float64)
+    qpos[:, names.index(c.HEIGHT_JOINT)] += offset
     k = len(c.GAIT_JOINTS)
     change = np.zeros((len(qpos), 2 * k))
     moved = [names.index(f"{g}_{s}") for s in c.SIDES for g in c.GAIT_JOINTS]
@@ -125,25 +179,19 @@ def touch(model: mujoco.MjModel, clip: Clip, stance: np.ndarray, loop: bool,
     for j, side in enumerate(c.SIDES):
         cols = moved[j * k: (j + 1) * k]
         ranges = _ranges(model, names, cols)
-        h = swing_heights(model, dataclasses.replace(clip, qpos=qpos), contact)
-        up_all = mid_swings(stance[:, j], edge, loop) if clear_mm else np.zeros(len(h), bool)
-        need = (stance[:, j] & (h[:, j] > tol)) | (up_all & (h[:, j] < clear))
-        other_down = stance[:, 1 - j] & (h[:, 1 - j] <= tol)
+        low = floor_heights(model, dataclasses.replace(clip, qpos=qpos), contact)[:, j]
+        up_all = mid_swings(stance[:, j], edge, loop) if clear_mm else np.zeros(len(low), bool)
+        need = (stance[:, j] & (low > tol)) | (up_all & (low < clear)) | (low < 0)
         for seg in segments(need, pad, loop):
-            down, up, other = stance[seg, j], up_all[seg], other_down[seg]
+            down, up = stance[seg, j], up_all[seg]
 
-            def gap(q, t, j=j, down=down, up=up, other=other):
-                """[1 + 2G] down to the other foot where this one is held down (already down:
-                stays down); each geom not below it where the other is down; each geom
+            def gap(q, t, j=j, down=down, up=up):
+                """[1 + 2G] on the floor where held down; each geom not below it; each geom
                 `clear_mm` over it in mid-swing."""
-                feet = bottoms(q)
-                rise = feet[j] - feet[1 - j].min()
-                off = np.ones_like(rise)
-                return np.concatenate([[tol - rise.min() if down[t] else 1.0],
-                                       rise + tol if other[t] else off,
-                                       rise - clear if up[t] else off])
-            held = np.flatnonzero(down | up | other)
-            x = _least_change(gap, qpos[seg], cols, held, smooth, ranges,
+                rise = bottoms(q)[j]
+                return np.concatenate([[tol - rise.min() if down[t] else 1.0], rise,
+                                       rise - clear if up[t] else np.ones_like(rise)])
+            x = _least_change(gap, qpos[seg], cols, np.arange(len(seg)), smooth, ranges,
                               f"touch: the {side} foot from frame {seg[np.argmax(need[seg])]}",
                               "the plates' contact", TOUCH_HINT)
             qpos[np.ix_(seg, cols)] += x
@@ -164,3 +212,60 @@ def plate_stance(time: np.ndarray, stance: dict, start_s: float, frames: int,
     idx = np.clip(np.searchsorted(time, t), 1, len(time) - 1)
     idx -= (t - time[idx - 1]) < (time[idx] - t)
     return np.stack([np.asarray(stance[s], bool)[idx] for s in c.SIDES], axis=1)
+
+
+def plate_force(time: np.ndarray, vertical: dict, weight: float, start_s: float, frames: int,
+                fps: float) -> np.ndarray:
+    """[frames] the plates' total vertical force (both feet's, `vertical` per side on `time`,
+    in body weights of `weight` N) at each clip frame, frame 0 at trial time `start_s`."""
+    t = start_s + np.arange(frames) / fps
+    return sum(np.interp(t, time, np.asarray(f, np.float64)) for f in vertical.values()) / weight
+
+
+def kinematic_stance(model: mujoco.MjModel, clip: Clip, loop: bool,
+                     min_stride_s: float = 0.6) -> np.ndarray:
+    """[T, 2] each foot's stance (right, left) from the clip's kinematics alone, for a trial
+    without force plates: Zeni, Richards and Higginson's coordinate method (Gait Posture 2008,
+    27:710), heel strike where the heel is farthest ahead of the pelvis and toe-off where the
+    toes are farthest behind it (world x, the walking direction). Heel and toes: the rigid
+    foot's `constants.LANDING_GEOMS` (its heel and toe-tip capsules). Events closer than
+    `min_stride_s` to one of their kind are one event; an open clip's frames before its first
+    event take the state the next event ends."""
+    data = mujoco.MjData(model)
+    key = model.key(c.INIT_KEY).id
+    adr = [model.jnt_qposadr[model.joint(n).id] for n in clip.joint_names]
+    pelvis = model.body(c.ROOT_BODY).id
+    geoms = [model.geom(g).id for g in c.LANDING_GEOMS]  # r heel, r toes, l heel, l toes
+    x = np.empty((len(clip.qpos), len(geoms)))
+    for i, q in enumerate(np.asarray(clip.qpos, np.float64)):
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        x[i] = data.geom_xpos[geoms, 0] - data.xpos[pelvis, 0]
+    gap = max(1, round(min_stride_s * clip.fps))
+    out = np.zeros((len(x), 2), bool)
+    for j in range(2):
+        strikes = _peaks(x[:, 2 * j], gap, loop)
+        offs = _peaks(-x[:, 2 * j + 1], gap, loop)
+        events = sorted([(i, True) for i in strikes] + [(i, False) for i in offs])
+        if not events:
+            raise ValueError("no heel strike or toe-off in the clip: give one with a whole "
+                             "stride, or the trial's force plates (--mot)")
+        state = not events[0][1] if not loop else events[-1][1]  # the state before the first
+        at = 0
+        for i, on in events:
+            out[at:i, j] = state
+            at, state = i, on
+        out[at:, j] = state
+    return out
+
+
+def _peaks(x: np.ndarray, gap: int, loop: bool) -> list[int]:
+    """Frames of x's local maxima at least `gap` apart (a loop's wrap included)."""
+    from scipy.signal import find_peaks
+
+    if loop:
+        n = len(x)
+        found, _ = find_peaks(np.concatenate([x, x, x]), distance=gap)
+        return sorted({int(i) % n for i in found if n <= i < 2 * n})
+    return [int(i) for i in find_peaks(x, distance=gap)[0]]
