@@ -30,7 +30,8 @@ def _speed(clip, loop):
 
 @pytest.mark.parametrize("name", ["msgym_walk", "opensim_walk", "opensim_walk_cycle",
                                   "rigid_policy", "rigid_kq2_policy", "gait2354_cycle",
-                                  "gait2354_cycle_floor", "gait2354_cycle_floor_flex"])
+                                  "gait2354_cycle_floor", "gait2354_cycle_floor_flex",
+                                  "opensim_walk_cycle_floor", "opensim_walk_cycle_floor_flex"])
 def test_clip_loads_and_is_in_range(built, joint_names, name):
     clip = load_clip(CLIPS / f"{name}.npz", joint_names)
     m = built["rigid"].model

@@ -153,12 +153,14 @@ def test_touch_clip_cli_writes_the_clip_and_names_a_wrong_start(model_dir, tmp_p
     assert not (tmp_path / "late.npz").exists()
 
 
-@pytest.mark.parametrize("variant", ["rigid", "flex"])
-def test_the_shipped_floor_clips_hold_their_reports(built, variant):
-    """`models/clips/gait2354_cycle_floor{,_flex}.npz`, made by the commands in their reports:
-    each foot is on the floor as often as the plates' and 15 mm up in their swings, and the
-    env's frame-by-frame grounding moves their root by at most 0.5 mm."""
-    name = "gait2354_cycle_floor" + ("_flex" if variant == "flex" else "")
+@pytest.mark.parametrize("name", ["gait2354_cycle_floor", "gait2354_cycle_floor_flex",
+                                  "opensim_walk_cycle_floor", "opensim_walk_cycle_floor_flex"])
+def test_the_shipped_floor_clips_hold_their_reports(built, name):
+    """`models/clips/*_floor{,_flex}.npz`, made by the commands in their reports: each foot is on
+    the floor as often as the stance mask's (the Gait2354 plates', or the OpenSim walk's
+    kinematic one) and 15 mm up in its swings, the env's frame-by-frame grounding moves the root
+    by at most 0.5 mm, and the implied vertical force stays in a walking person's range."""
+    variant = "flex" if name.endswith("_flex") else "rigid"
     report = json.loads((CLIP.parent / f"{name}.report.json").read_text())
     model = built[variant].model
     clip = load_clip(CLIP.parent / f"{name}.npz", [model.joint(j).name for j in range(model.njnt)])
@@ -168,7 +170,12 @@ def test_the_shipped_floor_clips_hold_their_reports(built, variant):
     assert min(report["mask_swing_min_mm"].values()) >= 15.0 - st.TOUCH_MM - 0.1
     low = st.floor_heights(model, clip, variant == "flex").min(axis=1)
     assert np.abs(low).max() * 1000 <= report["grounding_mm"] + 0.05 <= 0.55
-    assert report["implied_grf_corr"] > 0.94 > report["implied_grf_corr_before"]
+    grf = st.implied_grf(model, clip, loop=True, contact=variant == "flex")
+    assert [round(float(grf.min()), 2), round(float(grf.max()), 2)] == report["implied_grf_bw"]
+    assert 0.65 < grf.min() and grf.max() < 1.35  # the plates: 0.80-1.30 BW
+    assert report["implied_grf_bw_before"][1] > 1.35 or report["implied_grf_corr_before"] < 0.9
+    if report["stance"] == "plates":
+        assert report["implied_grf_corr"] > 0.94 > report["implied_grf_corr_before"]
     assert report["on_floor_before"]["double"] < 0.05 and "touch-clip" in clip.source
 
 

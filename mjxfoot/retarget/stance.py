@@ -38,7 +38,8 @@ TOUCH_MM = 0.5
 CONTEXT_S = 0.1
 """Either side of the frames held down, the change may spread over this much of the clip."""
 TOUCH_HINT = ("check that the stance mask belongs to this clip (--start-s: the trial time of "
-              "its first frame)")
+              "its first frame), or lower the root a few mm further (--root-offset-mm): "
+              "bending a leg reaches the floor more easily than straightening it")
 
 
 def contact_shares(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> dict:
@@ -72,8 +73,9 @@ def touch_report(model: mujoco.MjModel, clip: Clip, touched: Clip, stance: np.nd
                  plates_bw: np.ndarray | None = None) -> dict:
     """The shares of frames on the floor of the stance mask, the clip and the touched clip;
     the lowest height in the mask's swings; the most a frame-by-frame grounding moves the root
-    (mm); with `plates_bw` [T] (the plates' total vertical force on the clip's frames, body
-    weights) the correlation of `implied_grf` with it. Each before and after."""
+    (mm); the least and most of `implied_grf` (BW); with `plates_bw` [T] (the plates' total
+    vertical force on the clip's frames, body weights) the correlation of `implied_grf` with
+    it. Each before and after."""
     before, after = (swing_heights(model, x, contact) for x in (clip, touched))
     down = SWING_MM / 1000.0
     out = {"on_floor_mask": mask_shares(stance),
@@ -84,8 +86,9 @@ def touch_report(model: mujoco.MjModel, clip: Clip, touched: Clip, stance: np.nd
     for key, x in (("_before", clip), ("", touched)):
         lowest = floor_heights(model, x, contact).min(axis=1)
         out["grounding_mm" + key] = round(float(np.abs(lowest).max() * 1000.0), 1)
+        grf = implied_grf(model, x, loop, contact)
+        out["implied_grf_bw" + key] = [round(float(grf.min()), 2), round(float(grf.max()), 2)]
         if plates_bw is not None:
-            grf = implied_grf(model, x, loop, contact)
             out["implied_grf_corr" + key] = round(float(np.corrcoef(grf, plates_bw)[0, 1]), 3)
     return out
 
@@ -193,7 +196,7 @@ def touch(model: mujoco.MjModel, clip: Clip, stance: np.ndarray, loop: bool,
                                        rise - clear if up[t] else np.ones_like(rise)])
             x = _least_change(gap, qpos[seg], cols, np.arange(len(seg)), smooth, ranges,
                               f"touch: the {side} foot from frame {seg[np.argmax(need[seg])]}",
-                              "the plates' contact", TOUCH_HINT)
+                              "the floor over the mask's stance", TOUCH_HINT)
             qpos[np.ix_(seg, cols)] += x
             change[seg, j * k: (j + 1) * k] += x
     qvel = np.array(clip.qvel, np.float64)
