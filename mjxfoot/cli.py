@@ -449,6 +449,9 @@ def cmd_touch_clip(args) -> dict:
     if (args.mm is not None and args.mm <= 0) or not 0 <= args.edge < 0.5:
         raise ValueError(f"--mm {args.mm} --edge {args.edge}: give a height above 0 mm and an "
                          "edge from 0 to under 0.5")
+    if args.root_offset_mm is not None and not abs(args.root_offset_mm) <= 100.0:
+        raise ValueError(f"--root-offset-mm {args.root_offset_mm}: give a root-height change "
+                         "within 100 mm (negative lowers the clip)")
     if (args.mot is None) != (args.start_s is None):
         raise ValueError("--mot and --start-s go together: the force plates and the trial time "
                          "of the clip's first frame (neither: stance from the clip's kinematics)")

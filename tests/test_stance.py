@@ -187,11 +187,14 @@ def test_mid_swings_leave_each_swing_s_ends_free():
     assert not st.mid_swings(np.ones(40, bool), 0.1, loop=True).any()
 
 
-@pytest.mark.parametrize("flags", [["--mm", "-3"], ["--edge", "0.5"]])
-def test_touch_clip_refuses_a_bad_height_or_edge_in_one_line(flags, tmp_path, capsys):
+@pytest.mark.parametrize("flags", [["--mm", "-3"], ["--edge", "0.5"],
+                                   ["--root-offset-mm", "nan"], ["--start-s", "0.5"]])
+def test_touch_clip_refuses_bad_flags_in_one_line(flags, tmp_path, capsys):
+    """A bad height, edge or root offset, or --start-s without --mot: one line naming it, exit
+    status 2, before anything is read or built."""
     from mjxfoot.cli import main
 
-    assert main(["touch-clip", str(CLIP), "--mot", str(tmp_path / "none.mot"), "--start-s", "0",
-                 "--clip", str(tmp_path / "x.npz"), *flags]) == 2
+    assert main(["touch-clip", str(tmp_path / "none.npz"), "--clip", str(tmp_path / "x.npz"),
+                 *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--mm" in err[0] and "edge" in err[0]
+    assert len(err) == 1 and flags[0] in err[0] and "none.npz" not in err[0], err
