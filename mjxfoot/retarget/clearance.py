@@ -50,13 +50,22 @@ SCUFF_MM = 10.0
 """A mid-swing minimum below this is flagged: under the low end of healthy toe clearance."""
 
 
-def swing_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
-    """[T, 2] height (m) of the right and left foot's lowest point above the lower foot's, each
-    frame (`foot_geoms(model, contact)`); the clip's joints are set by name on the model's
-    `init` pose."""
+def floor_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
+    """[T, 2] height (m) of the right and left foot's lowest point above the floor at the clip's
+    own root heights, each frame (`foot_geoms(model, contact)`); the clip's joints are set by
+    name on the model's `init` pose."""
     bottoms = _foot_bottoms(model, list(clip.joint_names), foot_geoms(model, contact))
-    out = np.array([[b.min() for b in bottoms(q)] for q in np.asarray(clip.qpos, np.float64)])
-    return out - out.min(axis=1, keepdims=True)
+    return np.array([[b.min() for b in bottoms(q)] for q in np.asarray(clip.qpos, np.float64)])
+
+
+def swing_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
+    """[T, 2] `floor_heights` above the lower foot's, each frame."""
+    return over_lower(floor_heights(model, clip, contact))
+
+
+def over_lower(heights: np.ndarray) -> np.ndarray:
+    """[T, 2] each foot's height (`floor_heights`) above the lower foot's."""
+    return heights - heights.min(axis=1, keepdims=True)
 
 
 def foot_geoms(model: mujoco.MjModel, contact: bool = False) -> list[list[int]]:

@@ -28,7 +28,9 @@ from mjxfoot.retarget.clearance import (
     _foot_bottoms,
     _least_change,
     _ranges,
+    floor_heights,
     foot_geoms,
+    over_lower,
     swing_heights,
 )
 from mjxfoot.retarget.clip import Clip
@@ -76,17 +78,19 @@ def touch_report(model: mujoco.MjModel, clip: Clip, touched: Clip, stance: np.nd
     (mm); the least and most of `implied_grf` (BW); with `plates_bw` [T] (the plates' total
     vertical force on the clip's frames, body weights) the correlation of `implied_grf` with
     it. Each before and after."""
-    before, after = (swing_heights(model, x, contact) for x in (clip, touched))
+    clips = {"_before": clip, "": touched}
+    heights = {key: floor_heights(model, x, contact) for key, x in clips.items()}
+    above = {key: over_lower(h) for key, h in heights.items()}
     down = SWING_MM / 1000.0
     out = {"on_floor_mask": mask_shares(stance),
-           "on_floor_before": mask_shares(before <= down),
-           "on_floor": mask_shares(after <= down),
-           "mask_swing_min_mm_before": swing_floor_mm(before, stance, loop, edge),
-           "mask_swing_min_mm": swing_floor_mm(after, stance, loop, edge)}
-    for key, x in (("_before", clip), ("", touched)):
-        lowest = floor_heights(model, x, contact).min(axis=1)
+           "on_floor_before": mask_shares(above["_before"] <= down),
+           "on_floor": mask_shares(above[""] <= down),
+           "mask_swing_min_mm_before": swing_floor_mm(above["_before"], stance, loop, edge),
+           "mask_swing_min_mm": swing_floor_mm(above[""], stance, loop, edge)}
+    for key, x in clips.items():
+        lowest = heights[key].min(axis=1)
         out["grounding_mm" + key] = round(float(np.abs(lowest).max() * 1000.0), 1)
-        grf = implied_grf(model, x, loop, contact)
+        grf = implied_grf(model, x, loop, contact, heights=heights[key])
         out["implied_grf_bw" + key] = [round(float(grf.min()), 2), round(float(grf.max()), 2)]
         if plates_bw is not None:
             out["implied_grf_corr" + key] = round(float(np.corrcoef(grf, plates_bw)[0, 1]), 3)
@@ -115,31 +119,32 @@ def mid_swings(stance: np.ndarray, edge: float, loop: bool) -> np.ndarray:
     return out
 
 
-def floor_heights(model: mujoco.MjModel, clip: Clip, contact: bool = False) -> np.ndarray:
-    """[T, 2] height (m) of the right and left foot's lowest point above the floor at the clip's
-    own root heights (`foot_geoms(model, contact)`)."""
-    bottoms = _foot_bottoms(model, list(clip.joint_names), foot_geoms(model, contact))
-    return np.array([[b.min() for b in bottoms(q)] for q in np.asarray(clip.qpos, np.float64)])
-
-
-def implied_grf(model: mujoco.MjModel, clip: Clip, loop: bool, contact: bool = False,
-                cutoff_hz: float = 6.0) -> np.ndarray:
-    """[T] the total vertical ground force (body weights) the clip asks of the floor once each
-    frame's lowest foot point is put on it, as the env grounds its reference: 1 + z''/g of the
-    centre of mass (low-passed at `cutoff_hz`). A policy that tracks the joints within a few
-    degrees stands its body at those heights, so this is the force curve it can at best make;
-    the subject's force plates are its check."""
+def _posed(model: mujoco.MjModel, clip: Clip):
+    """Yields the MjData of each clip frame: the clip's joints set by name on the model's `init`
+    pose, kinematics and centres of mass computed (one MjData, reused)."""
     data = mujoco.MjData(model)
     key = model.key(c.INIT_KEY).id
     adr = [model.jnt_qposadr[model.joint(n).id] for n in clip.joint_names]
-    com = np.empty(len(clip.qpos))
-    for i, q in enumerate(np.asarray(clip.qpos, np.float64)):
+    for q in np.asarray(clip.qpos, np.float64):
         mujoco.mj_resetDataKeyframe(model, data, key)
         data.qpos[adr] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        com[i] = data.subtree_com[0, 2]
-    z = com - floor_heights(model, clip, contact).min(axis=1)
+        yield data
+
+
+def implied_grf(model: mujoco.MjModel, clip: Clip, loop: bool, contact: bool = False,
+                cutoff_hz: float = 6.0, heights: np.ndarray | None = None) -> np.ndarray:
+    """[T] the total vertical ground force (body weights) the clip asks of the floor once each
+    frame's lowest foot point is put on it, as the env grounds its reference: 1 + z''/g of the
+    centre of mass (low-passed at `cutoff_hz`). A policy that tracks the joints within a few
+    degrees stands its body at those heights, so this is the force curve it can at best make;
+    the subject's force plates are its check. `heights`: the clip's `floor_heights`, where the
+    caller has them."""
+    if heights is None:
+        heights = floor_heights(model, clip, contact)
+    com = np.array([data.subtree_com[0, 2] for data in _posed(model, clip)])
+    z = com - heights.min(axis=1)
     acc = sig.velocities(sig.velocities(z[:, None], clip.fps, loop), clip.fps, loop)[:, 0]
     return 1.0 + sig.lowpass(acc, clip.fps, cutoff_hz, loop=loop) / -model.opt.gravity[2]
 
@@ -234,17 +239,10 @@ def kinematic_stance(model: mujoco.MjModel, clip: Clip, loop: bool,
     foot's `constants.LANDING_GEOMS` (its heel and toe-tip capsules). Events closer than
     `min_stride_s` to one of their kind are one event; an open clip's frames before its first
     event take the state the next event ends."""
-    data = mujoco.MjData(model)
-    key = model.key(c.INIT_KEY).id
-    adr = [model.jnt_qposadr[model.joint(n).id] for n in clip.joint_names]
     pelvis = model.body(c.ROOT_BODY).id
     geoms = [model.geom(g).id for g in c.LANDING_GEOMS]  # r heel, r toes, l heel, l toes
-    x = np.empty((len(clip.qpos), len(geoms)))
-    for i, q in enumerate(np.asarray(clip.qpos, np.float64)):
-        mujoco.mj_resetDataKeyframe(model, data, key)
-        data.qpos[adr] = q
-        mujoco.mj_kinematics(model, data)
-        x[i] = data.geom_xpos[geoms, 0] - data.xpos[pelvis, 0]
+    x = np.array([data.geom_xpos[geoms, 0] - data.xpos[pelvis, 0]
+                  for data in _posed(model, clip)])
     gap = max(1, round(min_stride_s * clip.fps))
     out = np.zeros((len(x), 2), bool)
     for j in range(2):
