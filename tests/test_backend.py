@@ -1,6 +1,8 @@
 """The MuJoCo Warp backend (impl=warp) against MuJoCo C and the JAX backend, on the CPU (Warp
 runs its kernels on the CPU too; the GPU is where it is fast). Skipped where warp is absent."""
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -25,6 +27,21 @@ WORLDS = 2  # as tests/test_env.py: the JAX env step comes from the persistent c
 def test_unknown_impl_is_named():
     with pytest.raises(MjxfootError, match="impl='cuda'"):
         backend.check_impl("cuda")
+
+
+def test_gpu_without_warp_warns_once(monkeypatch):
+    """A GPU run without MuJoCo Warp falls back to the JAX backend, and says so once."""
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    monkeypatch.setattr(jax, "device_count", lambda: 1)
+    monkeypatch.setattr(backend, "warp_installed", lambda: False)
+    backend._warn_no_warp.cache_clear()
+    with pytest.warns(UserWarning, match=r"pip install 'mjxfoot\[warp\]'"):
+        assert backend.default_impl() == "jax"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert backend.gpu_impl() == "jax"
+    monkeypatch.setattr(backend, "warp_installed", lambda: True)
+    assert backend.default_impl() == "warp"
 
 
 def test_com_velocity_from_public_fields_equals_mujoco(built):
