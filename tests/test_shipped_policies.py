@@ -1,4 +1,4 @@
-"""The two shipped policies (models/policies/, docs/results.md): they load from any working
+"""The shipped policies (models/policies/, docs/results.md): they load from any working
 directory, ship with the config they were trained with, and walk in MuJoCo C on a CPU as they did
 on the GPU they trained on. A change to the env, the model, the engine or the export that breaks
 a shipped policy fails here."""
@@ -15,6 +15,9 @@ pytestmark = pytest.mark.slow
 
 STAGE1 = "models/policies/stage1_rigid.npz"
 STAGE2 = "models/policies/stage2_flex.npz"
+G2354_RIGID = "models/policies/gait2354_rigid.npz"
+G2354_FLEX = "models/policies/gait2354_flex.npz"
+G2354_PLATES = CHECKOUT.parent / "shared/data/opensim_gait2354/subject01_walk1_grf.mot"
 # r_q's weights the pair was trained with: the MTP joints out, hip flexion 5, knee and ankle 3
 HIP_WEIGHTED_5 = ["mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
 
@@ -41,7 +44,8 @@ def stage2(tmp_path_factory):
     return load_elsewhere(STAGE2, tmp_path_factory)
 
 
-@pytest.mark.parametrize("path,variant", [(STAGE1, "rigid"), (STAGE2, "flex")])
+@pytest.mark.parametrize("path,variant", [(STAGE1, "rigid"), (STAGE2, "flex"),
+                                          (G2354_RIGID, "rigid"), (G2354_FLEX, "flex")])
 def test_each_ships_with_its_config(path, variant):
     policy = NumpyPolicy.load(CHECKOUT / path)
     saved = json.loads((CHECKOUT / path.replace(".npz", ".config.json")).read_text())
@@ -50,13 +54,14 @@ def test_each_ships_with_its_config(path, variant):
     assert policy.critic_layers and policy.lr_scale is not None  # a warm start reads both
 
 
-def walks_in_mujoco_c(policy, variant, model_dir, flex_edges=None):
-    """4 worlds, seed 0, 10 s in MuJoCo C: at most one falls, the speed in 1.25 +- 0.15 m/s."""
+def walks_in_mujoco_c(policy, variant, model_dir, flex_edges=None, speed=1.25):
+    """4 worlds, seed 0, 10 s in MuJoCo C: at most one falls, the speed within 0.15 m/s of the
+    clip's (the shipped clip's 1.25 m/s unless said)."""
     out = evaluate_policy(policy, variant, worlds=4, steps=500, seed=0, model_dir=model_dir,
                           impl="c", flex_edges=flex_edges)
     assert out["impl"] == "c"
     assert out["eval/fall_rate"] <= 0.25, out
-    assert 1.10 <= out["eval/forward_speed"] <= 1.40, out
+    assert abs(out["eval/forward_speed"] - speed) <= 0.15, out
     return out
 
 
@@ -84,3 +89,34 @@ def test_stage2_walks_the_foot_built_with_spatial_edges(stage2, model_dir):
     out = walks_in_mujoco_c(stage2, "flex", model_dir, flex_edges="equality")
     assert out["flex_edges"] == "equality"
     assert out["eval/target_rmse_deg"] < 4.0, out
+
+
+@pytest.mark.parametrize("path,variant,clip,foot", [
+    (G2354_RIGID, "rigid", "models/clips/gait2354_cycle_floor.npz", []),
+    (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", ["solref=-1e4:-5e2"])])
+def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, model_dir):
+    """The Gait2354 pair (docs/results.md): each tracks its floor clip at the trial's 1.02 m/s,
+    the flex policy on the softer contact it was trained on."""
+    policy = NumpyPolicy.load(CHECKOUT / path)
+    env = policy.meta["config"]["env"]
+    assert (env["clip"], env["foot"], env["target_speed"]) == (clip, foot, 1.02)
+    out = walks_in_mujoco_c(policy, variant, model_dir, speed=1.02)
+    assert out["eval/target_rmse_deg"] < 5.0, out
+
+
+@pytest.mark.skipif(not G2354_PLATES.is_file(), reason=f"no Gait2354 plates at {G2354_PLATES}")
+def test_the_gait2354_pair_loads_the_ground_as_documented(tmp_path, model_dir):
+    """Two 6 s episodes of the pair in MuJoCo C against the trial's plates (here: correlation
+    0.76 flex, 0.58 rigid; impact 1.30 / 1.39 BW; 12 episodes of 10 s in docs/results.md: 0.815
+    / 0.593, 1.26 / 1.51): the deformable foot's stance curve follows the plates better, with no
+    impact spike, and its peak and early heel forces stay below rigid's."""
+    from mjxfoot.analysis.analyze import analyze
+
+    out = analyze(f"rigid={G2354_RIGID},flex={G2354_FLEX}", ["rigid", "flex"], str(tmp_path),
+                  episodes=2, steps=300, engine="c", mot=str(G2354_PLATES),
+                  model_dir=model_dir)
+    rigid, flex = out["human"]["rigid"], out["human"]["flex"]
+    assert flex["stance_correlation"] >= max(0.70, rigid["stance_correlation"] + 0.1), out["human"]
+    assert flex["impact_bw_sim"] <= min(1.35, rigid["impact_bw_sim"]), out["human"]
+    for key in ("peak_grf_N", "heel_force_early_N"):
+        assert out["flex"][key]["mean"] < out["rigid"][key]["mean"], key
