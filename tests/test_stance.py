@@ -168,9 +168,10 @@ def test_the_shipped_floor_clips_hold_their_reports(built, name):
     for key in ("r", "l", "double"):
         assert abs(report["on_floor"][key] - report["on_floor_mask"][key]) <= 0.002
     assert min(report["mask_swing_min_mm"].values()) >= 15.0 - st.TOUCH_MM - 0.1
-    low = st.floor_heights(model, clip, variant == "flex").min(axis=1)
+    heights = st.floor_heights(model, clip, variant == "flex")
+    low = heights.min(axis=1)
     assert np.abs(low).max() * 1000 <= report["grounding_mm"] + 0.05 <= 0.55
-    grf = st.implied_grf(model, clip, loop=True, contact=variant == "flex")
+    grf = st.implied_grf(model, clip, loop=True, contact=variant == "flex", heights=heights)
     assert [round(float(grf.min()), 2), round(float(grf.max()), 2)] == report["implied_grf_bw"]
     assert 0.65 < grf.min() and grf.max() < 1.35  # the plates: 0.80-1.30 BW
     assert report["implied_grf_bw_before"][1] > 1.35 or report["implied_grf_corr_before"] < 0.9

@@ -43,20 +43,22 @@ def gpu_impl() -> str:
     it steps the rigid model 3.5x faster than the JAX backend, docs/benchmarks.md), else jax
     (several devices: the worlds are split over them, which warp's batch-wide contact buffer
     does not allow)."""
-    one_gpu = jax.default_backend() == "gpu" and jax.device_count() == 1
-    if one_gpu and not warp_installed():
-        _warn_no_warp()
-    return "warp" if one_gpu and warp_installed() else "jax"
-
-
-@functools.cache  # once a process
-def _warn_no_warp() -> None:
-    warnings.warn(NO_WARP_ON_GPU, stacklevel=3)
+    if not (jax.default_backend() == "gpu" and jax.device_count() == 1):
+        return "jax"
+    if warp_installed():
+        return "warp"
+    _warn_no_warp()
+    return "jax"
 
 
 NO_WARP_ON_GPU = ("MuJoCo Warp is not installed, so this GPU run uses MJX's JAX backend: its "
                   "training programs take minutes to compile and it steps the rigid model 3.5x "
                   "slower (docs/benchmarks.md); pip install 'mjxfoot[warp]'")
+
+
+@functools.cache  # once a process
+def _warn_no_warp() -> None:
+    warnings.warn(NO_WARP_ON_GPU, stacklevel=3)
 
 
 def default_impl() -> str:
