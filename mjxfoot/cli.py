@@ -75,7 +75,11 @@ def cmd_validate_flex(args) -> dict:
         from mjxfoot.validate.flex_fidelity import mjx_vs_c_rig
 
         setup_jax()
-        report["mjx_vs_c"] = mjx_vs_c_rig(mesh, steps=args.mjx_steps, flex=flex, solver=solver)
+        # MuJoCo Warp also steps MuJoCo's own flex foot: each rig against itself in MuJoCo C
+        variants = ("flex", "flex-native") if args.impl == "warp" else ("flex",)
+        report["mjx_vs_c"] = {v: mjx_vs_c_rig(mesh, steps=args.mjx_steps, flex=flex,
+                                              solver=solver, variant=v, impl=args.impl)
+                              for v in variants}
     return report
 
 
@@ -619,6 +623,8 @@ def parser() -> argparse.ArgumentParser:
     s = sub.add_parser("validate-flex", help="flex (MJX-ready) foot against native flex")
     s.add_argument("--mjx-steps", type=int, default=100,
                    help="also step the flex rig in MJX and in C this many steps (0: skip)")
+    s.add_argument("--impl", choices=("jax", "warp"), default="jax",
+                   help="the MJX backend of --mjx-steps; warp also steps the flex-native rig")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a FlexMjxParams field of the flex foot, e.g. edges=spring")
     s.add_argument("--solver", action="append", default=[], metavar="FIELD=VALUE",

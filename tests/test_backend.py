@@ -15,6 +15,7 @@ from mjxfoot.envs.imitation import ImitationEnv, _subtree_mask
 from mjxfoot.errors import MjxfootError
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model import backend
+from mjxfoot.validate import flex_fidelity as ff
 from mjxfoot.validate import mjx_parity as mp
 
 pytestmark = pytest.mark.slow
@@ -75,6 +76,15 @@ def test_warp_tendons_and_rollout_match_c(built, variant):
     assert t["max_abs_m"] < 1e-5, t  # measured 3e-7 m over all tendons (flex: + 612 edges)
     r = mp.rollout_report(m, steps=30, impl="warp")
     assert r["finite"] and r["max_qpos_dev"] < 1e-3, r  # measured 4e-5 (JAX backend: 3e-2)
+
+
+@needs_warp
+@pytest.mark.parametrize("variant", ["flex", "flex-native"])
+def test_foot_rigs_in_warp_track_c(right_foot, variant):
+    """validate-flex --impl warp: the emulated and MuJoCo's own flex foot, dropped 1 cm onto the
+    floor under 60 kg, step in MuJoCo Warp as in MuJoCo C (on the CPU about 3e-5 mm apart)."""
+    r = ff.mjx_vs_c_rig(right_foot, steps=100, variant=variant, impl="warp")
+    assert r["finite"] and r["rig_height_max_dev_mm"] < 0.05 and r["vertex_max_dev_mm"] < 0.05, r
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from mjxfoot.constants import CALCANEUS_BODY
+from mjxfoot.model.build import FOOT_MESH_FILE, MESH_DIR
 from mjxfoot.model.foot_mesh import FootMesh
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
 from mjxfoot.model.musculoskeletal import SolverOptions
@@ -165,16 +166,21 @@ def compare(mesh: FootMesh, mesh_path, foot: FootParams = FootParams(),
 
 def mjx_vs_c_rig(mesh: FootMesh, steps: int = 100, foot: FootParams = FootParams(),
                  flex: FlexMjxParams = FlexMjxParams(),
-                 solver: SolverOptions = RIG_SOLVER) -> dict:
-    """The `flex` rig stepped in MJX and in MuJoCo C from the same state (a 1 cm drop, flat)."""
+                 solver: SolverOptions = RIG_SOLVER, variant: str = "flex",
+                 impl: str = "jax") -> dict:
+    """A rig (`flex`, or `flex-native` on impl=warp) stepped in MJX and in MuJoCo C from the same
+    state (a 1 cm drop, flat)."""
     from mjxfoot.validate.mjx_parity import rollout_c, rollout_mjx
 
-    model = build_rig("flex", mesh, 60.0, foot, flex, solver=solver)
-    q0 = np.zeros(model.nq)
+    mesh_path = (MESH_DIR / FOOT_MESH_FILE.format(side=SIDE)).resolve()
+    model = build_rig(variant, mesh, 60.0, foot, flex, mesh_path=mesh_path, solver=solver)
+    q0 = model.qpos0.copy()
     q0[0] = _start_height(mesh, 0.0, foot.vertex_radius, 0.01)
     ctrls = np.zeros((steps, model.nu))
-    ref, got = rollout_c(model, q0, ctrls), rollout_mjx(model, q0, ctrls)
+    ref, got = rollout_c(model, q0, ctrls), rollout_mjx(model, q0, ctrls, impl)
     return {
+        "variant": variant,
+        "impl": impl,
         "steps": steps,
         "rig_height_max_dev_mm": float(1e3 * np.abs(got[:, 0] - ref[:, 0]).max()),
         "vertex_max_dev_mm": float(1e3 * np.abs(got[:, 2:] - ref[:, 2:]).max()),
