@@ -150,7 +150,8 @@ def cmd_bench(args) -> dict:
     from mjxfoot.tools.bench import machine_info, run_bench
 
     setup_jax()
-    _check_mjx_variants(args.variants, args.impl)
+    # the Warp profile steps MuJoCo Warp itself, whatever --impl says
+    _check_mjx_variants(args.variants, "warp" if args.warp_profile else args.impl)
     worlds = tuple(int(w) for w in args.worlds.split(","))
     head = machine_info()
     save = (lambda r: _write_quiet({**head, **r}, args.out)) if args.out else (lambda r: None)

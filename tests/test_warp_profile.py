@@ -70,3 +70,16 @@ def test_profile_on_a_cpu_times_launches_and_names_what_needs_a_gpu(model_dir):
     assert "not supported for JAX CPU" in bridge["WARP"]["error"]  # Warp's own graphs: CUDA
     assert bridge["JAX"]["finite"] and bridge["JAX"]["steps_per_s"] > 0  # MJX's CPU default
     assert saved and saved[-1] is out
+
+
+def test_the_cli_profiles_flex_native_without_an_impl(monkeypatch):
+    """`bench --warp-profile --variants flex-native` steps MuJoCo Warp itself: the JAX backend's
+    refusal of flex-native (bench's default --impl) must not stop it."""
+    from mjxfoot import cli
+
+    calls = []
+    monkeypatch.setattr(wpp, "run_warp_profile", lambda *a, **k: calls.append(a) or {})
+    args = cli.parser().parse_args(["bench", "--warp-profile", "--variants", "flex-native",
+                                    "--worlds", "2", "--steps", "1"])
+    args.fn(args)
+    assert calls and calls[0][:3] == ("flex-native", (2,), 1)
