@@ -730,8 +730,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--learner", choices=("ppo", "sac"), default=None)
     s.add_argument("--recipe", choices=("none", *RECIPES), default=None,
                    help="train a shipped policy's chain of runs into --run-dir, each phase from "
-                        "the last (stage1: from scratch, k_q = 2, hip weighted 5; stage2: from "
-                        "--init-from on flex; stage2-scratch); docs/training.md, Recipes")
+                        "the last (stage1: from scratch, k_q = 2, hip weighted 5, the floor "
+                        "clip; stage2: from --init-from on flex, the floor clip, the softer "
+                        "contact; stage2-scratch); docs/training.md, Recipes")
     s.add_argument("--run-dir", default=None,
                    help="default runs/<stage>-<learner>-<preset> (runs/<recipe>-<preset>)")
     s.add_argument("--resume", action="store_true", help="continue the run in --run-dir")

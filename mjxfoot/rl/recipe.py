@@ -1,11 +1,14 @@
 """Recipes: the shipped policies' training as named chains of runs, one command each.
 
-The closest-tracking stage 1, `stage1_rigid`, was trained in three runs, each warm-started
-from the last (docs/results.md, "Stage 1"). First from scratch at a loose
-tracking scale, k_q = 0.5: at the paper's 2, r_q pays 0.001 of its 1 at an early policy's 13-36
-deg errors and so carries next to no gradient. Then at the
-paper's k_q = 2. Then with hip, knee and ankle weighted in r_q and the MTP joints out of it: the
-clip holds them at 0, and they took 60 % of r_q's error. `mjxfoot train --recipe stage1` runs
+Stage 1, `stage1_rigid`, was trained in four runs, each warm-started from the last
+(docs/results.md, "Stage 1"). First from scratch at a loose tracking scale, k_q = 0.5: at the
+paper's 2, r_q pays 0.001 of its 1 at an early policy's 13-36 deg errors and so carries next to
+no gradient. Then at the paper's k_q = 2. Then with hip, knee and ankle weighted in r_q and the
+MTP joints out of it: the clip holds them at 0, and they took 60 % of r_q's error. Last on the
+floor clip, whose feet stand on the floor over the stances, as stage 2's does (the grounded
+clip holds the leading heel 2 cm up; docs/analysis.md). Stage 2 trains on the deformable foot's
+floor clip with the softer contact that moved the kinetics the paper's way (`solref=-1e4:-5e2`).
+`mjxfoot train --recipe stage1` runs
 that chain into one folder: a phase's run in `<run-dir>/<phase>`, the last phase's export copied
 to `<run-dir>/policy.npz`, and `recipe.json` recording which phases are done. `--resume`
 continues the phase that was cut and then the rest; `--init-from <run-dir>` of a recipe folder
@@ -34,6 +37,10 @@ SCRATCH_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=0.5", "env.max_track
 TRACKING_ENV = ("env.max_root_lag=0.5", "env.joint_pos_scale=2.0", "env.max_tracking_rms=0.4",
                 "ppo.desired_kl=0.03")
 HIP_WEIGHTED_5 = "env.joint_pos_weights=mtp_angle=0,hip_flexion=5,knee_angle=3,ankle_angle=3"
+FLOOR_CLIP = {"rigid": "env.clip=models/clips/opensim_walk_cycle_floor.npz",
+              "flex": "env.clip=models/clips/opensim_walk_cycle_floor_flex.npz"}
+SOFT_FOOT = "env.foot=solref=-1e4:-5e2"
+"""The deformable foot's contact 5 times softer than Table I's default (docs/analysis.md)."""
 STAGE_VARIANTS = {"rigid": ("rigid",), "flex": ("flex", "flex-native")}
 """The variants a recipe's stage trains: stage 2 on the emulated foot or on MuJoCo's own flex
 (`--stage flex-native`, MuJoCo Warp or MuJoCo C)."""
@@ -65,12 +72,17 @@ RECIPES = {
               ("total_steps=29491200", "eval_every=25")),
         Phase("3-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
               ("total_steps=28835840", "eval_every=25")),
+        # a fine-tune small enough for a CPU: it was run with 256 worlds in MuJoCo C
+        Phase("4-floor", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5,
+                                         FLOOR_CLIP["rigid"]),
+              ("total_steps=1540096", "eval_every=10", "ppo.worlds=256", "ppo.minibatches=4",
+               "eval_worlds=16")),
     )),
-    # flex-kq2w3-h100's run with the r_q weights stage 1's recipe ends with; from
     # made models/policies/stage2_flex.npz from stage1_rigid (docs/results.md)
     "stage2": Recipe("flex", (
-        Phase("1-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
-              ("total_steps=10000000", "eval_every=10")),
+        Phase("1-floor-soft", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5,
+                                              FLOOR_CLIP["flex"], SOFT_FOOT),
+              ("total_steps=8650752", "eval_every=10")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
     # episode walks after its whole budget (docs/results.md)
