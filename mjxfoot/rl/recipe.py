@@ -8,15 +8,16 @@ MTP joints out of it: the clip holds them at 0, and they took 60 % of r_q's erro
 floor clip, whose feet stand on the floor over the stances, as stage 2's does (the grounded
 clip holds the leading heel 2 cm up; docs/analysis.md). Stage 2 trains on the deformable foot's
 floor clip with the softer contact that moved the kinetics the paper's way (`solref=-1e4:-5e2`).
-`mjxfoot train --recipe stage1` runs
-that chain into one folder: a phase's run in `<run-dir>/<phase>`, the last phase's export copied
-to `<run-dir>/policy.npz`, and `recipe.json` recording which phases are done. `--resume`
-continues the phase that was cut and then the rest; `--init-from <run-dir>` of a recipe folder
-warm-starts from its last phase.
+
+`mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
+`<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
+recording which phases are done. `--resume` continues the phase that was cut and then the rest;
+`--init-from <run-dir>` of a recipe folder warm-starts from its last phase.
 
 A phase's budget and evaluation interval (`Phase.paper`) are the measured runs' and hold for the
-`paper` preset (4,096 worlds); any other preset keeps its own `total_steps`, so `tiny` runs the
-whole chain in minutes on a CPU. `--set` overrides apply to every phase, after the phase's own.
+`paper` preset (4,096 worlds; `4-floor` ran with 256, as its `paper` entries say); any other
+preset keeps its own `total_steps`, so `tiny` runs the whole chain in minutes on a CPU. `--set`
+overrides apply to every phase, after the phase's own.
 """
 
 from __future__ import annotations
