@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import wrappers
 from mjxfoot.envs.config import EnvConfig
 from mjxfoot.envs.imitation import ImitationEnv, any_fall
@@ -120,6 +121,8 @@ def test_termination_and_truncation_flags(env, fns):
     assert float(out.metrics["reward/healthy"][1]) == 0.0
     assert float(out.metrics["reward/healthy"][0]) == 1.0
     assert float(out.metrics["reward/landing"].max()) <= 0.0  # logged at weight 0
+    stance = np.asarray(out.metrics["reward/stance"])  # as is the stance term, in [-1, 0]
+    assert np.all((stance >= -1.0) & (stance <= 0.0))
     np.testing.assert_array_equal(np.asarray(out.info["step"]), [0, 0])
     assert float(out.metrics["perf/nonfinite_resets"].sum()) == 0.0
 
@@ -267,3 +270,46 @@ def test_landing_term_reads_how_fast_the_feet_come_down(model_dir):
     assert float(rewards.landing(v_z, height, h0)) == pytest.approx(expected, rel=1e-5)
     assert float(rewards.landing(-v_z, height, h0)) == 0.0  # rising
     assert float(rewards.landing(v_z, height + 1.0, h0)) > -1e-30  # a metre up
+
+
+def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(model_dir):
+    """The optional stance term: each foot's lowest contact point, read from the env's view,
+    is the reference's own foot height (`reference.foot_heights`); the floor clip's feet are
+    down in about two thirds of its frames; posed as the reference, the term scores near its
+    best (0), and a foot a metre up where the clip's is down costs half its range."""
+    import mujoco
+
+    from mjxfoot.envs import rewards
+    from mjxfoot.envs.reference import foot_heights
+    from mjxfoot.rollout.c import c_env, view
+
+    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
+    env = c_env(cfg, model_dir)
+    m = env.built.model
+    heights = foot_heights(env.ref, m, env.built.skeletal_qpos)
+    down = np.asarray(env._stance[0])
+    np.testing.assert_array_equal(down, heights < cfg.stance_height)
+    assert np.all((down.mean(axis=0) > 0.6) & (down.mean(axis=0) < 0.75))  # measured 0.675
+    assert np.all(down.max(axis=1) == 1.0)  # a foot down in every frame of a walk
+    d = mujoco.MjData(m)
+    scores = []
+    for i in range(0, len(heights), 5):
+        mujoco.mj_resetDataKeyframe(m, d, m.key("init").id)
+        d.qpos[env.built.skeletal_qpos] = np.asarray(env.ref.qpos[i])
+        mujoco.mj_forward(m, d)
+        bottoms = np.asarray(env.foot_bottoms(view(m, d, env.pelvis)))
+        np.testing.assert_allclose(bottoms, heights[i], atol=1e-6)
+        scores.append(float(rewards.stance(jnp.asarray(bottoms), down[i], cfg.stance_height)))
+    assert -0.02 < np.mean(scores) <= 0.0  # measured -0.007: the term's soft edge
+    one_up = rewards.stance(jnp.asarray([0.0, 1.0]), jnp.asarray([1.0, 1.0]), cfg.stance_height)
+    assert float(one_up) == pytest.approx(-0.5)
+
+
+def test_a_stance_weight_on_the_native_foot_is_refused(model_dir):
+    """flex-native's feet are flex vertices, not geoms: the term has nothing to read there, so a
+    weight on it stops before any training, naming the field and what to do."""
+    from mjxfoot.envs.config import RewardWeights
+
+    cfg = EnvConfig(variant="flex-native", impl="c", weights=RewardWeights(stance=1.0))
+    with pytest.raises(ConfigError, match=r"env\.weights\.stance=1\.0.*rigid or flex"):
+        ImitationEnv(cfg, model_dir)

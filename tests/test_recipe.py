@@ -55,8 +55,8 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
     assert {**last["env"], "impl": None} == {**read_back, "impl": None}
     # fields added since, at defaults that keep the shipped training: the policy's own foot;
     # the landing term's h0 (its weight, 0, sits in `weights`)
-    assert set(read_back) - set(shipped["env"]) <= {"foot", "landing_height"}
-    assert read_back["weights"]["landing"] == 0.0
+    assert set(read_back) - set(shipped["env"]) <= {"foot", "landing_height", "stance_height"}
+    assert read_back["weights"]["landing"] == read_back["weights"]["stance"] == 0.0
     assert last["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid.npz")
     assert sum(c.total_steps for c in cfgs) == (policy.meta["init_env_steps"]
@@ -77,7 +77,9 @@ def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
     cfg = resolve("paper", "flex", "ppo", recipe.phase_overrides(phase, "paper", ()))
     shipped = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
     env = json.loads(json.dumps(config_io.to_dict(cfg)))["env"]
-    assert {**env, "impl": None} == {**shipped["env"], "impl": None}
+    read_back = json.loads(json.dumps(config_io.to_dict(
+        config_io.from_dict(EnvConfig, shipped["env"], "stage2_flex.config.json"))))
+    assert {**env, "impl": None} == {**read_back, "impl": None}
     assert env["foot"] == ["solref=-1e4:-5e2"]
     assert json.loads(json.dumps(config_io.to_dict(cfg)))["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage2_flex.npz")

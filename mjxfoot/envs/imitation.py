@@ -14,6 +14,7 @@ import operator
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from flax import struct
 
@@ -21,9 +22,9 @@ from mjxfoot import constants as c
 from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import rewards
 from mjxfoot.envs.config import FLEX_EDGES, EnvConfig
-from mjxfoot.envs.reference import from_clip, ground, lookup, phase
+from mjxfoot.envs.reference import foot_heights, frame_at, from_clip, ground, lookup, phase
 from mjxfoot.mjx_import import mjx
-from mjxfoot.model.build import build, check_variant_impl
+from mjxfoot.model.build import build, check_variant_impl, foot_floor_geoms
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
 from mjxfoot.model.physics import physics_for
 from mjxfoot.retarget.clip import load_clip
@@ -178,8 +179,42 @@ class ImitationEnv:
                          jnp.asarray(m.geom_pos[geoms], jnp.float32),
                          jnp.asarray(m.geom_size[geoms, 0]
                                      + m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2], jnp.float32))
+        self._stance = self._stance_setup(m)
         self.obs_layout = self._layout()
         self.obs_size = max(s.stop for s in self.obs_layout.values())
+
+    def _stance_setup(self, m):
+        """The stance term's constants: the reference's feet down [T, 2] (within
+        `stance_height` of the floor), and per foot its floor geoms' bodies, centres and axes
+        in the body frames, radii and half-lengths [2, G]; None where the feet have no geoms
+        (flex-native's vertices), which then score 0 and refuse a weight."""
+        geoms = foot_floor_geoms(m)
+        if not all(geoms) or len(geoms[0]) != len(geoms[1]):
+            if self.config.weights.stance:
+                raise ConfigError(f"env.weights.stance={self.config.weights.stance}: the stance "
+                                  f"term reads the feet's contact geoms, and {self.config.variant}"
+                                  " has none on one foot: train with it on rigid or flex")
+            return None
+        down = foot_heights(self.ref, m, self.built.skeletal_qpos) < self.config.stance_height
+        g = np.asarray(geoms)
+        axes = np.zeros((m.ngeom, 9))
+        for i in g.ravel():
+            mujoco.mju_quat2Mat(axes[i], m.geom_quat[i])
+        half = np.where(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE, m.geom_size[g, 1], 0.0)
+        return tuple(jnp.asarray(x) for x in (
+            down.astype(np.float32), m.geom_bodyid[g], m.geom_pos[g].astype(np.float32),
+            axes.reshape(-1, 3, 3)[g][..., 2].astype(np.float32),
+            m.geom_size[g, 0].astype(np.float32), half.astype(np.float32),
+            np.float32(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])))
+
+    def foot_bottoms(self, view: SimView) -> jnp.ndarray:
+        """[2] the lowest point of the right and the left foot's floor geoms over the floor, m
+        (spheres and capsules: the centre's height less the radius and the half-length's drop)."""
+        _, body, pos, axis, radius, half, floor = self._stance
+        up = view.xmat[body][..., 2, :]  # the world z row of each geom's body rotation
+        centre = view.xpos[body][..., 2] + jnp.sum(up * pos, axis=-1)
+        drop = half * jnp.abs(jnp.sum(up * axis, axis=-1))
+        return jnp.min(centre - radius - drop, axis=-1) - floor
 
     @property
     def action_size(self) -> int:
@@ -249,7 +284,8 @@ class ImitationEnv:
 
     @staticmethod
     def _term_names():
-        return ("joint_pos", "joint_vel", "activation", "forward_vel", "healthy", "landing")
+        return ("joint_pos", "joint_vel", "activation", "forward_vel", "healthy", "landing",
+                "stance")
 
     def terms(self, view: SimView, info):
         """(reward terms, fall causes) of a state at the time `info` gives."""
@@ -269,8 +305,15 @@ class ImitationEnv:
             "forward_vel": rewards.forward_vel(com_vel[0], cfg.target_speed, cfg.forward_vel_scale),
             "healthy": rewards.healthy(fallen),
             "landing": rewards.landing(*self.landing_points(view), cfg.landing_height),
+            "stance": self.stance_term(view, info),
         }
         return terms, causes
+
+    def stance_term(self, view: SimView, info) -> jnp.ndarray:
+        if self._stance is None:
+            return jnp.zeros(())
+        down = self._stance[0][frame_at(self.ref, self._time(info))]
+        return rewards.stance(self.foot_bottoms(view), down, self.config.stance_height)
 
     def landing_points(self, view: SimView) -> tuple[jnp.ndarray, jnp.ndarray]:
         """(vertical speed [P] m/s, height over the floor [P] m) of the landing term's points:

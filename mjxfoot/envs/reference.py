@@ -105,6 +105,11 @@ def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarra
     return out
 
 
+def frame_at(ref: Reference, t: jnp.ndarray) -> jnp.ndarray:
+    """The reference frame (index, looping) a time t (s) falls in."""
+    return jnp.floor(t / ref.dt).astype(jnp.int32) % ref.qpos.shape[0]
+
+
 def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(qpos [n], qvel [n]) at time t (s), linear between frames, looping with forward advance."""
     n = ref.qpos.shape[0]

@@ -9,6 +9,11 @@
 - landing     r_land = -sum_p min(v_z,p, 0)^2 exp(-max(h_p, 0) / h0) over the heel and toe
   points of both feet (`constants.LANDING_GEOMS`): how fast a foot comes down near the floor,
   a penalty beyond the paper's terms (weight 0 by default: `EnvConfig.weights.landing`)
+- stance      r_st   = -mean_f (exp(-max(h_f, 0) / h_s) - c*_f)^2 over the two feet: h_f the
+  lowest point of the foot's floor-contact geoms over the floor, c*_f 1 where the reference's
+  foot is within h_s of it: each foot on the floor when the clip's is, from kinematics alone; a
+  penalty beyond the paper (weight 0 by default: `EnvConfig.weights.stance`, h_s
+  `EnvConfig.stance_height`)
 The tracked joints are the independent skeletal joints without the root translation (the root's
 three rotations, hip x3, knee, ankle, subtalar, mtp per leg): no flex DoF, so the terms mean the
 same for the rigid and the flex model.
@@ -45,3 +50,10 @@ def landing(v_z, height, h0):
     weighted by exp(-height / h0): a soft touch-down scores near 0."""
     down = jnp.minimum(v_z, 0.0)
     return -jnp.sum(down**2 * jnp.exp(-jnp.maximum(height, 0.0) / h0))
+
+
+def stance(height, down, h_s):
+    """-mean over the feet of (contact - the reference's)^2: a foot whose lowest point is
+    `height` (m) over the floor counts as down by exp(-height / h_s); `down` is 0 or 1 a foot."""
+    contact = jnp.exp(-jnp.maximum(height, 0.0) / h_s)
+    return -jnp.mean((contact - down) ** 2)
