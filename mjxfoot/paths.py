@@ -8,6 +8,9 @@ from pathlib import Path
 
 CHECKOUT = Path(__file__).resolve().parents[1]
 MODELS = CHECKOUT / "models"
+SHARED_DATA = CHECKOUT.parent / "shared" / "data"
+"""The reference data beside the checkout (`../shared/data`: motion capture, force plates, IK),
+read in place by the tests; commands take these files as arguments."""
 RECIPE_FILE = "recipe.json"  # a recipe's record in its run folder (mjxfoot.rl.recipe)
 
 

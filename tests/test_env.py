@@ -153,7 +153,6 @@ def test_flex_edges_builds_the_foot_the_config_names(model_dir):
 
     from mjxfoot import config_io
     from mjxfoot import constants as c
-    from mjxfoot.config_io import ConfigError
 
     def edge_wraps(config):
         m = ImitationEnv(dataclasses.replace(config, impl="c"), model_dir=model_dir).built.model

@@ -8,9 +8,10 @@ import pytest
 
 from mjxfoot.analysis import events, human, loading
 from mjxfoot.analysis.report import contrasts
+from mjxfoot.paths import SHARED_DATA
 from mjxfoot.retarget.sources import InputFormatError, read_storage
 
-GAIT2354 = Path(__file__).resolve().parents[1].parent / "shared/data/opensim_gait2354"
+GAIT2354 = SHARED_DATA / "opensim_gait2354"
 needs_gait2354 = pytest.mark.skipif(not GAIT2354.is_dir(),
                                     reason=f"the Gait2354 trial is not at {GAIT2354}")
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjxfoot.paths import SHARED_DATA as SHARED
 from mjxfoot.retarget.clip import load_clip
 from mjxfoot.retarget.markers import _marker_speed
 from mjxfoot.retarget.sources import read_trc
@@ -13,7 +14,6 @@ pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ROOT / "models" / "clips"
-SHARED = ROOT.parent / "shared" / "data"
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from mjxfoot.paths import CHECKOUT
+from mjxfoot.paths import CHECKOUT, SHARED_DATA
 from mjxfoot.policy import NumpyPolicy
 from mjxfoot.rollout.batched import evaluate_policy
 
@@ -17,7 +17,7 @@ STAGE1 = "models/policies/stage1_rigid.npz"
 STAGE2 = "models/policies/stage2_flex.npz"
 G2354_RIGID = "models/policies/gait2354_rigid.npz"
 G2354_FLEX = "models/policies/gait2354_flex.npz"
-G2354_PLATES = CHECKOUT.parent / "shared/data/opensim_gait2354/subject01_walk1_grf.mot"
+G2354_PLATES = SHARED_DATA / "opensim_gait2354/subject01_walk1_grf.mot"
 # r_q's weights the pair was trained with: the MTP joints out, hip flexion 5, knee and ankle 3
 HIP_WEIGHTED_5 = ["mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mjxfoot import constants as c
+from mjxfoot.paths import SHARED_DATA
 from mjxfoot.retarget import clearance as cl
 from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget import stance as st
@@ -14,7 +15,7 @@ from mjxfoot.retarget.clip import load_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIP = ROOT / "models" / "clips" / "gait2354_cycle.npz"
-GAIT2354 = ROOT.parent / "shared/data/opensim_gait2354"
+GAIT2354 = SHARED_DATA / "opensim_gait2354"
 PLATES = GAIT2354 / "subject01_walk1_grf.mot"
 START_S = 0.52  # the cycle's first frame: the IK's 0.50 s plus frame 2 (its report)
 needs_gait2354 = pytest.mark.skipif(not GAIT2354.is_dir(),

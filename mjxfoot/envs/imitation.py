@@ -197,19 +197,20 @@ class ImitationEnv:
             return None
         down = foot_heights(self.ref, m, self.built.skeletal_qpos) < self.config.stance_height
         g = np.asarray(geoms)
-        axes = np.zeros((m.ngeom, 9))
-        for i in g.ravel():
-            mujoco.mju_quat2Mat(axes[i], m.geom_quat[i])
+        axes = np.zeros((g.size, 9))
+        for row, i in zip(axes, g.ravel(), strict=True):
+            mujoco.mju_quat2Mat(row, m.geom_quat[i])
         half = np.where(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE, m.geom_size[g, 1], 0.0)
         return tuple(jnp.asarray(x) for x in (
             down.astype(np.float32), m.geom_bodyid[g], m.geom_pos[g].astype(np.float32),
-            axes.reshape(-1, 3, 3)[g][..., 2].astype(np.float32),
+            axes.reshape(*g.shape, 3, 3)[..., 2].astype(np.float32),
             m.geom_size[g, 0].astype(np.float32), half.astype(np.float32),
             np.float32(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])))
 
     def foot_bottoms(self, view: SimView) -> jnp.ndarray:
         """[2] the lowest point of the right and the left foot's floor geoms over the floor, m
-        (spheres and capsules: the centre's height less the radius and the half-length's drop)."""
+        (spheres and capsules: the centre's height less the radius and the half-length's drop);
+        in the traced step what `reference.foot_heights` measures with MuJoCo C on a clip."""
         _, body, pos, axis, radius, half, floor = self._stance
         up = view.xmat[body][..., 2, :]  # the world z row of each geom's body rotation
         centre = view.xpos[body][..., 2] + jnp.sum(up * pos, axis=-1)
@@ -291,7 +292,8 @@ class ImitationEnv:
         """(reward terms, fall causes) of a state at the time `info` gives."""
         cfg = self.config
         q, v = view.qpos[self.skel_q], view.qvel[self.skel_v]
-        q_ref, v_ref = lookup(self.ref, self._time(info))
+        t = self._time(info)
+        q_ref, v_ref = lookup(self.ref, t)
         err = (q - q_ref)[self.tracked]
         com_vel = view.com_vel
         causes = self.fall_causes(view, err, q_ref[self.forward] - q[self.forward])
@@ -305,14 +307,15 @@ class ImitationEnv:
             "forward_vel": rewards.forward_vel(com_vel[0], cfg.target_speed, cfg.forward_vel_scale),
             "healthy": rewards.healthy(fallen),
             "landing": rewards.landing(*self.landing_points(view), cfg.landing_height),
-            "stance": self.stance_term(view, info),
+            "stance": self.stance_term(view, t),
         }
         return terms, causes
 
-    def stance_term(self, view: SimView, info) -> jnp.ndarray:
+    def stance_term(self, view: SimView, t: jnp.ndarray) -> jnp.ndarray:
+        """The stance term at reference time t (s): the feet down when the clip's are."""
         if self._stance is None:
             return jnp.zeros(())
-        down = self._stance[0][frame_at(self.ref, self._time(info))]
+        down = self._stance[0][frame_at(self.ref, t)]
         return rewards.stance(self.foot_bottoms(view), down, self.config.stance_height)
 
     def landing_points(self, view: SimView) -> tuple[jnp.ndarray, jnp.ndarray]:
