@@ -304,6 +304,35 @@ def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(model_dir
     assert float(one_up) == pytest.approx(-0.5)
 
 
+def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
+    """The optional centre-of-mass height term: posed as the reference at any time, between
+    frames included, the body's COM is the reference's (`reference.com_heights`) and the term
+    pays its whole 1; the body 2 cm low pays exp(-4) at the 1 cm scale. The floor clip's COM
+    rises and falls 3-5 cm a cycle (measured 3.7), the vertical bob of a walk."""
+    import mujoco
+
+    from mjxfoot import constants as c
+    from mjxfoot.envs.reference import lookup
+    from mjxfoot.rollout.c import c_env, view
+
+    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
+    env = c_env(cfg, model_dir)
+    m, d = env.built.model, mujoco.MjData(env.built.model)
+    z_ref = np.asarray(env._com_ref)
+    assert 0.03 < np.ptp(z_ref) < 0.05
+    h = env.skeletal_names.index(c.HEIGHT_JOINT)
+    for t in (0.0, 0.123, 0.5, env.ref.period - 0.004):
+        q = np.asarray(lookup(env.ref, jnp.asarray(t))[0])
+        for drop, want in ((0.0, 1.0), (0.02, np.exp(-4.0))):
+            mujoco.mj_resetDataKeyframe(m, d, m.key("init").id)
+            d.qpos[env.built.skeletal_qpos] = q
+            d.qpos[env.built.skeletal_qpos[h]] -= drop
+            mujoco.mj_forward(m, d)
+            terms, _ = env.terms(view(m, d, env.pelvis), {"t0": t, "step": 0})
+            # between frames the COM is not linear in the pose: within 0.5 mm
+            assert float(terms["com_height"]) == pytest.approx(want, rel=0.01, abs=2e-3)
+
+
 def test_a_stance_weight_on_the_native_foot_is_refused(model_dir):
     """flex-native's feet are flex vertices, not geoms: the term has nothing to read there, so a
     weight on it stops before any training, naming the field and what to do."""

@@ -13,8 +13,8 @@ FLEX_EDGES = ("equality", "linear")
 @dataclasses.dataclass(frozen=True)
 class RewardWeights:
     """r = 50 r_q + 0.1 r_qdot + 1 r_act + 5 r_vel + 100 r_healthy (the paper's weights), plus
-    the optional landing and stance terms beyond the paper (0: off; they are logged as
-    `reward/landing` and `reward/stance` at any weight)."""
+    the optional landing, stance and centre-of-mass height terms beyond the paper (0: off; they
+    are logged as `reward/landing`, `reward/stance` and `reward/com_height` at any weight)."""
 
     joint_pos: float = 50.0
     joint_vel: float = 0.1
@@ -23,6 +23,7 @@ class RewardWeights:
     healthy: float = 100.0
     landing: float = 0.0
     stance: float = 0.0
+    com_height: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +70,8 @@ class EnvConfig:
     stance_height: float = 0.003
     """h_s of the stance term (m): a reference foot within it of the floor is down, and a
     simulated foot h over the floor counts as down by exp(-h / h_s)."""
+    com_height_scale: float = 0.01
+    """s of the centre-of-mass height term (m): r_com = exp(-((z_com - z*_com) / s)^2)."""
     joint_pos_scale: float = 2.0
     """k in r_q = exp(-k sum_j w_j (q_j - q*_j)^2), rad^-2."""
     joint_pos_weights: tuple[str, ...] = ()

@@ -22,7 +22,16 @@ from mjxfoot import constants as c
 from mjxfoot.config_io import ConfigError
 from mjxfoot.envs import rewards
 from mjxfoot.envs.config import FLEX_EDGES, EnvConfig
-from mjxfoot.envs.reference import foot_heights, frame_at, from_clip, ground, lookup, phase
+from mjxfoot.envs.reference import (
+    com_heights,
+    foot_heights,
+    frame_at,
+    from_clip,
+    ground,
+    interpolate,
+    lookup,
+    phase,
+)
 from mjxfoot.mjx_import import mjx
 from mjxfoot.model.build import build, check_variant_impl, foot_floor_geoms
 from mjxfoot.model.foot_params import FlexMjxParams, FootParams
@@ -180,6 +189,9 @@ class ImitationEnv:
                          jnp.asarray(m.geom_size[geoms, 0]
                                      + m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2], jnp.float32))
         self._stance = self._stance_setup(m)
+        self._floor_z = float(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])
+        self._com_ref = jnp.asarray(com_heights(self.ref, m, self.built.skeletal_qpos,
+                                                self.pelvis), jnp.float32)
         self.obs_layout = self._layout()
         self.obs_size = max(s.stop for s in self.obs_layout.values())
 
@@ -286,7 +298,7 @@ class ImitationEnv:
     @staticmethod
     def _term_names():
         return ("joint_pos", "joint_vel", "activation", "forward_vel", "healthy", "landing",
-                "stance")
+                "stance", "com_height")
 
     def terms(self, view: SimView, info):
         """(reward terms, fall causes) of a state at the time `info` gives."""
@@ -308,6 +320,9 @@ class ImitationEnv:
             "healthy": rewards.healthy(fallen),
             "landing": rewards.landing(*self.landing_points(view), cfg.landing_height),
             "stance": self.stance_term(view, t),
+            "com_height": rewards.com_height(view.subtree_com[self.pelvis, 2] - self._floor_z,
+                                             interpolate(self.ref, self._com_ref, t),
+                                             cfg.com_height_scale),
         }
         return terms, causes
 

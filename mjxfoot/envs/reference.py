@@ -105,6 +105,30 @@ def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarra
     return out
 
 
+def com_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
+                body: int) -> np.ndarray:
+    """[T]: each reference frame's height of `body`'s subtree centre of mass (the pelvis: the
+    whole body) over the floor, m, the feet at rest."""
+    floor = model.geom(c.FLOOR_GEOM).id
+    data = mujoco.MjData(model)
+    out = np.zeros(ref.qpos.shape[0])
+    for i, frame in enumerate(np.asarray(ref.qpos, np.float64)):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
+        data.qpos[skeletal_qpos] = frame
+        mujoco.mj_fwdPosition(model, data)
+        out[i] = data.subtree_com[body, 2] - data.geom_xpos[floor, 2]
+    return out
+
+
+def interpolate(ref: Reference, values: jnp.ndarray, t: jnp.ndarray) -> jnp.ndarray:
+    """A per-frame table [T, ...] of the reference at time t (s), linear between frames,
+    looping."""
+    x = (t / ref.dt) % values.shape[0]
+    i0 = jnp.floor(x).astype(jnp.int32)
+    w = x - i0
+    return (1 - w) * values[i0] + w * values[(i0 + 1) % values.shape[0]]
+
+
 def frame_at(ref: Reference, t: jnp.ndarray) -> jnp.ndarray:
     """The reference frame (index, looping) a time t (s) falls in."""
     return jnp.floor(t / ref.dt).astype(jnp.int32) % ref.qpos.shape[0]

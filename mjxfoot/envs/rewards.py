@@ -14,6 +14,10 @@
   foot is within h_s of it: each foot on the floor when the clip's is, from kinematics alone; a
   penalty beyond the paper (weight 0 by default: `EnvConfig.weights.stance`, h_s
   `EnvConfig.stance_height`)
+- com_height  r_com  = exp(-((z_com - z*_com) / s)^2): the whole body's centre of mass at the
+  reference's height (`reference.com_heights`). The vertical ground force is m (g + z''_com), so
+  this shapes the loading from kinematics alone, no force plates; beyond the paper (weight 0 by
+  default: `EnvConfig.weights.com_height`, s `EnvConfig.com_height_scale`)
 The tracked joints are the independent skeletal joints without the root translation (the root's
 three rotations, hip x3, knee, ankle, subtalar, mtp per leg): no flex DoF, so the terms mean the
 same for the rigid and the flex model.
@@ -50,6 +54,10 @@ def landing(v_z, height, h0):
     weighted by exp(-height / h0): a soft touch-down scores near 0."""
     down = jnp.minimum(v_z, 0.0)
     return -jnp.sum(down**2 * jnp.exp(-jnp.maximum(height, 0.0) / h0))
+
+
+def com_height(z, z_ref, s):
+    return jnp.exp(-(((z - z_ref) / s) ** 2))
 
 
 def stance(height, down, h_s):
