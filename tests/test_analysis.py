@@ -290,6 +290,13 @@ def test_report_builds_from_a_short_rollout(reference_report):
     engaged = {v: saved[v]["contact_points_engaged"]["mean"] for v in ("rigid", "flex")}
     assert engaged["flex"] > 2 * engaged["rigid"]
     assert saved["rigid"]["knee_angle_rmse_deg"]["mean"] < 1.0  # playback follows the clip
+    # the clip's centre of mass rises and falls a few cm a cycle; playback leaves the root's
+    # height to the dynamics (the body stands on its feet), so its own is near it, not on it
+    ref_range = saved["rigid"]["com_height_range_ref_cm"]["mean"]
+    assert 3.0 < ref_range < 4.5, ref_range  # the clip's: 3.6 cm
+    assert 0.5 * ref_range < saved["rigid"]["com_height_range_cm"]["mean"] < 3 * ref_range
+    assert abs(saved["rigid"]["com_height_offset_cm"]["mean"]) < 3.0
+    assert "| centre of mass, rise and fall per cycle (cm) |" in text
     assert 1.0 < saved["rigid"]["forward_speed_mps"]["mean"] < 1.5
     assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
         "rigid"]

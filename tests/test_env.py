@@ -318,7 +318,7 @@ def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
     cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
     env = c_env(cfg, model_dir)
     m, d = env.built.model, mujoco.MjData(env.built.model)
-    z_ref = np.asarray(env._com_ref)
+    z_ref = np.asarray(env.com_height_ref)
     assert 0.03 < np.ptp(z_ref) < 0.05
     h = env.skeletal_names.index(c.HEIGHT_JOINT)
     for t in (0.0, 0.123, 0.5, env.ref.period - 0.004):

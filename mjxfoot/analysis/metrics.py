@@ -16,7 +16,7 @@ from mjxfoot.analysis import events as ev
 from mjxfoot.analysis import loading, signals, stability, tracking
 from mjxfoot.analysis.contact import ENGAGED_N, REGION_EDGES, ContactElements
 from mjxfoot.analysis.record import Episode
-from mjxfoot.envs.reference import lookup_many
+from mjxfoot.envs.reference import interpolate, lookup_many
 from mjxfoot.rollout.stats import mean_se
 
 G = 9.81
@@ -55,6 +55,11 @@ def _reference_q(env, e: Episode) -> np.ndarray:
     return lookup_many(env.ref, e.t0 + e["t"])[0]
 
 
+def _reference_com_height(env, e: Episode) -> np.ndarray:
+    """The reference's centre-of-mass height over the floor (m) at the episode's samples."""
+    return np.asarray(interpolate(env.ref, env.com_height_ref, e.t0 + e["t"]))
+
+
 def _cycle_stack(items) -> np.ndarray:
     return np.array(items) if items else np.zeros((0, ev.CYCLE_POINTS))
 
@@ -67,7 +72,8 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
     joints = [env.skeletal_names.index(f"{j}_r") for j in c.GAIT_JOINTS]
     side_of = elements.side
     cur = {k: [] for k in ("grf", "heel", "midfoot", "forefoot", "engaged", "elements",
-                           "strain", "kinetic", "potential", "speed", "q", "q_ref", "margin")}
+                           "strain", "kinetic", "potential", "speed", "q", "q_ref", "margin",
+                           "com_z", "com_z_ref")}
     per_ep = {k: [] for k in ("peak_grf", "speed", "speed_cv", "acc", "acc_cv", "engaged",
                               "margin", "inside", "rmse")}
     durations, stance, toe_off_pct, loads, distinct = [], [], [], [], []
@@ -75,6 +81,7 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
         com_acc = signals.derivative(e["com_vel"], e.dt)
         z, margins = _zmp_margins(e, com_acc, mass)
         q_ref = _reference_q(env, e)
+        com_z, com_z_ref = e["com"][:, 2] - env.floor_height, _reference_com_height(env, e)
         acc = signals.specific_force(com_acc)
         per_ep["peak_grf"].append(float(e["grf"].max()) if e.length else np.nan)
         per_ep["speed"].append(float(np.mean(e["com_vel"][:, 0])))
@@ -115,6 +122,8 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                     cur["kinetic"].append(norm(e["energy"][:, 1]))
                     cur["potential"].append(norm(e["energy"][:, 0]))
                     cur["speed"].append(norm(e["com_vel"][:, 0]))
+                    cur["com_z"].append(norm(com_z))
+                    cur["com_z_ref"].append(norm(com_z_ref))
                     cur["q"].append(np.rad2deg(norm(e["q"][:, joints])))
                     cur["q_ref"].append(np.rad2deg(norm(q_ref[:, joints])))
                     cur["margin"].append(norm(margins))
@@ -156,6 +165,11 @@ def _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mas
     if n_right:
         m["kinetic_energy_J"] = _stat(curves["kinetic"].mean(axis=1), "cycles")
         m["potential_energy_range_J"] = _stat(np.ptp(curves["potential"], axis=1), "cycles")
+        # the vertical GRF of both feet is m (g + z''): the body's bob against the clip's
+        m["com_height_range_cm"] = _stat(100 * np.ptp(curves["com_z"], axis=1), "cycles")
+        m["com_height_range_ref_cm"] = _stat(100 * np.ptp(curves["com_z_ref"], axis=1), "cycles")
+        m["com_height_offset_cm"] = _stat(
+            100 * (curves["com_z"] - curves["com_z_ref"]).mean(axis=1), "cycles")
         band = curves["q"].std(axis=0, ddof=1).mean(axis=0) if n_right > 1 else [np.nan] * 3
         for k, name in enumerate(c.GAIT_JOINTS):
             m[f"{name}_band_deg"] = float(band[k])

@@ -189,9 +189,10 @@ class ImitationEnv:
                          jnp.asarray(m.geom_size[geoms, 0]
                                      + m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2], jnp.float32))
         self._stance = self._stance_setup(m)
-        self._floor_z = float(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])
-        self._com_ref = jnp.asarray(com_heights(self.ref, m, self.built.skeletal_qpos,
-                                                self.pelvis), jnp.float32)
+        self.floor_height = float(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])
+        # [T] the reference's centre-of-mass height over the floor: the com_height term's target
+        self.com_height_ref = jnp.asarray(
+            com_heights(self.ref, m, self.built.skeletal_qpos, self.pelvis), jnp.float32)
         self.obs_layout = self._layout()
         self.obs_size = max(s.stop for s in self.obs_layout.values())
 
@@ -320,9 +321,9 @@ class ImitationEnv:
             "healthy": rewards.healthy(fallen),
             "landing": rewards.landing(*self.landing_points(view), cfg.landing_height),
             "stance": self.stance_term(view, t),
-            "com_height": rewards.com_height(view.subtree_com[self.pelvis, 2] - self._floor_z,
-                                             interpolate(self.ref, self._com_ref, t),
-                                             cfg.com_height_scale),
+            "com_height": rewards.com_height(
+                view.subtree_com[self.pelvis, 2] - self.floor_height,
+                interpolate(self.ref, self.com_height_ref, t), cfg.com_height_scale),
         }
         return terms, causes
 
