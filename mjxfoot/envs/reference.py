@@ -52,6 +52,17 @@ def lowest_point(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     return float(min(heights))
 
 
+def posed_frames(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray):
+    """Each reference frame posed in MuJoCo C (positions computed; every other DoF at the init
+    key: the feet at rest), as one MjData reused: read it before the next."""
+    data = mujoco.MjData(model)
+    for frame in np.asarray(ref.qpos, np.float64):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
+        data.qpos[skeletal_qpos] = frame
+        mujoco.mj_fwdPosition(model, data)
+        yield data
+
+
 def ground(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
            joint_names: list[str]) -> tuple[Reference, np.ndarray]:
     """The reference with each frame's root height shifted so the model's lowest contact point
@@ -62,15 +73,10 @@ def ground(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
     31 mm into the floor at heel strike, so a reset there starts in the air or inside the ground.
     Walking keeps a foot on the ground in every frame, which is what this assumes (a running
     clip, with flight, keeps its own heights: `EnvConfig.ground_reference=False`)."""
-    data = mujoco.MjData(model)
     h = joint_names.index(c.HEIGHT_JOINT)
     q = np.asarray(ref.qpos, np.float64)
-    shift = np.zeros(len(q))
-    for i, frame in enumerate(q):
-        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
-        data.qpos[skeletal_qpos] = frame
-        mujoco.mj_fwdPosition(model, data)
-        shift[i] = -lowest_point(model, data)
+    shift = np.array([-lowest_point(model, data)
+                      for data in posed_frames(ref, model, skeletal_qpos)])
     rate = (np.roll(shift, -1) - np.roll(shift, 1)) / (2 * ref.dt)  # the clip loops
     q[:, h] += shift
     v = np.asarray(ref.qvel, np.float64)
@@ -90,12 +96,8 @@ def foot_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarra
     geoms = foot_floor_geoms(model)
     verts = [side[model.flex_vertbodyid] for side in sides]
     radius = np.repeat(model.flex_radius, model.flex_vertnum)
-    data = mujoco.MjData(model)
     out = np.full((ref.qpos.shape[0], 2), np.inf)
-    for i, frame in enumerate(np.asarray(ref.qpos, np.float64)):
-        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
-        data.qpos[skeletal_qpos] = frame
-        mujoco.mj_fwdPosition(model, data)
+    for i, data in enumerate(posed_frames(ref, model, skeletal_qpos)):
         for j in range(2):
             h = [mujoco.mj_geomDistance(model, data, g, floor, 10.0, None) for g in geoms[j]]
             if verts[j].any():
@@ -110,14 +112,8 @@ def com_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray
     """[T]: each reference frame's height of `body`'s subtree centre of mass (the pelvis: the
     whole body) over the floor, m, the feet at rest."""
     floor = model.geom(c.FLOOR_GEOM).id
-    data = mujoco.MjData(model)
-    out = np.zeros(ref.qpos.shape[0])
-    for i, frame in enumerate(np.asarray(ref.qpos, np.float64)):
-        mujoco.mj_resetDataKeyframe(model, data, model.key(c.INIT_KEY).id)
-        data.qpos[skeletal_qpos] = frame
-        mujoco.mj_fwdPosition(model, data)
-        out[i] = data.subtree_com[body, 2] - data.geom_xpos[floor, 2]
-    return out
+    return np.array([data.subtree_com[body, 2] - data.geom_xpos[floor, 2]
+                     for data in posed_frames(ref, model, skeletal_qpos)])
 
 
 def interpolate(ref: Reference, values: jnp.ndarray, t: jnp.ndarray) -> jnp.ndarray:
