@@ -54,9 +54,11 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
         config_io.from_dict(EnvConfig, shipped["env"], "stage1_rigid.config.json"))))
     assert {**last["env"], "impl": None} == {**read_back, "impl": None}
     # fields added since, at defaults that keep the shipped training: the policy's own foot;
-    # the landing term's h0 (its weight, 0, sits in `weights`)
-    assert set(read_back) - set(shipped["env"]) <= {"foot", "landing_height", "stance_height"}
+    # the landing, stance and centre-of-mass terms' scales (their weights, 0, sit in `weights`)
+    assert set(read_back) - set(shipped["env"]) <= {"foot", "landing_height", "stance_height",
+                                                   "com_height_scale"}
     assert read_back["weights"]["landing"] == read_back["weights"]["stance"] == 0.0
+    assert read_back["weights"]["com_height"] == 0.0
     assert last["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid.npz")
     assert sum(c.total_steps for c in cfgs) == (policy.meta["init_env_steps"]
