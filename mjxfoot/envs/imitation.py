@@ -182,14 +182,13 @@ class ImitationEnv:
         self._body_mass = jnp.asarray(m.body_mass, jnp.float32)
         self._body_root = jnp.asarray(m.body_rootid)
         self.peak_force = jnp.asarray(m.actuator_gainprm[:, 2], jnp.float32)
+        self.floor_height = float(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])
         geoms = [m.geom(n).id for n in c.LANDING_GEOMS]
         # (bodies, centres in their frames, the centres' height when resting on the floor)
         self._landing = (jnp.asarray(m.geom_bodyid[geoms]),
                          jnp.asarray(m.geom_pos[geoms], jnp.float32),
-                         jnp.asarray(m.geom_size[geoms, 0]
-                                     + m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2], jnp.float32))
+                         jnp.asarray(m.geom_size[geoms, 0] + self.floor_height, jnp.float32))
         self._stance = self._stance_setup(m)
-        self.floor_height = float(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])
         # [T] the reference's centre-of-mass height over the floor: the com_height term's target
         self.com_height_ref = jnp.asarray(
             com_heights(self.ref, m, self.built.skeletal_qpos, self.pelvis), jnp.float32)
@@ -217,18 +216,17 @@ class ImitationEnv:
         return tuple(jnp.asarray(x) for x in (
             down.astype(np.float32), m.geom_bodyid[g], m.geom_pos[g].astype(np.float32),
             axes.reshape(*g.shape, 3, 3)[..., 2].astype(np.float32),
-            m.geom_size[g, 0].astype(np.float32), half.astype(np.float32),
-            np.float32(m.geom_pos[m.geom(c.FLOOR_GEOM).id, 2])))
+            m.geom_size[g, 0].astype(np.float32), half.astype(np.float32)))
 
     def foot_bottoms(self, view: SimView) -> jnp.ndarray:
         """[2] the lowest point of the right and the left foot's floor geoms over the floor, m
         (spheres and capsules: the centre's height less the radius and the half-length's drop);
         in the traced step what `reference.foot_heights` measures with MuJoCo C on a clip."""
-        _, body, pos, axis, radius, half, floor = self._stance
+        _, body, pos, axis, radius, half = self._stance
         up = view.xmat[body][..., 2, :]  # the world z row of each geom's body rotation
         centre = view.xpos[body][..., 2] + jnp.sum(up * pos, axis=-1)
         drop = half * jnp.abs(jnp.sum(up * axis, axis=-1))
-        return jnp.min(centre - radius - drop, axis=-1) - floor
+        return jnp.min(centre - radius - drop, axis=-1) - self.floor_height
 
     @property
     def action_size(self) -> int:

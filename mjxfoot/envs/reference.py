@@ -116,13 +116,21 @@ def com_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray
                      for data in posed_frames(ref, model, skeletal_qpos)])
 
 
+def _between(ref: Reference, t: jnp.ndarray):
+    """(frame before, frame after, weight of the after, whole loops) of time t (s), looping."""
+    n = ref.qpos.shape[0]
+    frames = t / ref.dt
+    loops = jnp.floor(frames / n)
+    x = frames - loops * n
+    i0 = jnp.floor(x).astype(jnp.int32)
+    return i0, (i0 + 1) % n, x - i0, loops
+
+
 def interpolate(ref: Reference, values: jnp.ndarray, t: jnp.ndarray) -> jnp.ndarray:
     """A per-frame table [T, ...] of the reference at time t (s), linear between frames,
-    looping."""
-    x = (t / ref.dt) % values.shape[0]
-    i0 = jnp.floor(x).astype(jnp.int32)
-    w = x - i0
-    return (1 - w) * values[i0] + w * values[(i0 + 1) % values.shape[0]]
+    looping (`lookup` for the clip's own qpos and qvel)."""
+    i0, i1, w, _ = _between(ref, t)
+    return (1 - w) * values[i0] + w * values[i1]
 
 
 def frame_at(ref: Reference, t: jnp.ndarray) -> jnp.ndarray:
@@ -132,17 +140,10 @@ def frame_at(ref: Reference, t: jnp.ndarray) -> jnp.ndarray:
 
 def lookup(ref: Reference, t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(qpos [n], qvel [n]) at time t (s), linear between frames, looping with forward advance."""
-    n = ref.qpos.shape[0]
-    frames = t / ref.dt
-    loops = jnp.floor(frames / n)
-    x = frames - loops * n
-    i0 = jnp.floor(x).astype(jnp.int32)
-    i1 = (i0 + 1) % n
-    w = x - i0
+    i0, i1, w, loops = _between(ref, t)
     wrap = (i1 == 0).astype(jnp.float32)  # the step from the last frame into the next loop
     q = (1 - w) * ref.qpos[i0] + w * (ref.qpos[i1] + wrap * ref.advance) + loops * ref.advance
-    v = (1 - w) * ref.qvel[i0] + w * ref.qvel[i1]
-    return q, v
+    return q, (1 - w) * ref.qvel[i0] + w * ref.qvel[i1]
 
 
 def lookup_many(ref: Reference, times) -> tuple[np.ndarray, np.ndarray]:
