@@ -140,13 +140,22 @@ def test_bad_recipe_input_is_refused_and_nothing_is_overwritten(chain, tmp_path)
     assert (run_dir / recipe.RECIPE_FILE).read_text() == record
 
 
-def test_a_cut_phase_refuses_a_changed_run_but_takes_the_same_command(chain, tmp_path):
+def test_a_cut_recipe_resumes_with_its_own_settings_and_refuses_new_ones(model_dir, tmp_path):
+    """A resume that does not repeat the start's `--set` entry still runs the phases to come
+    with it (recipe.json keeps it); a resume that would change a run is refused."""
     run_dir = tmp_path / "cut"
-    _train(run_dir, "--max-iterations", "1")
+    _train(run_dir, "--set", "env.joint_vel_scale=0.2", "--max-iterations", "1")
+    record = json.loads((run_dir / recipe.RECIPE_FILE).read_text())
+    assert record["overrides"][-1] == "env.joint_vel_scale=0.2"
     with pytest.raises(ConfigError, match="would change"):
         _train(run_dir, "--set", "ppo.epochs=2", "--max-iterations", "1", resume=True)
     with pytest.raises(ConfigError, match="finish it first"):
         warm_start.resolve_init(Path(run_dir))
+    cut = _train(run_dir, "--max-iterations", "1", resume=True)  # 1-scratch ends, 2-kq2 is cut
+    assert cut["done"] == ["1-scratch"] and "2-kq2" in cut["phases"]
+    scales = [json.loads((run_dir / p / "config.json").read_text())["env"]["joint_vel_scale"]
+              for p in PHASES[:2]]
+    assert scales == [0.2, 0.2]
 
 
 def test_curves_of_a_recipe_folder_read_as_one_chain(chain, tmp_path):

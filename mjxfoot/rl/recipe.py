@@ -11,7 +11,8 @@ floor clip with the softer contact that moved the kinetics the paper's way (`sol
 
 `mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
 `<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
-recording which phases are done. `--resume` continues the phase that was cut and then the rest;
+recording the start (preset, `--init-from`, `--set` entries) and which phases are done.
+`--resume` continues the phase that was cut and then the rest, with the start's `--set` entries;
 `--init-from <run-dir>` of a recipe folder warm-starts from its last phase.
 
 A phase's budget and evaluation interval (`Phase.paper`) are the measured runs' and hold for the
@@ -141,10 +142,13 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
         # the preset and start are the recipe's: a resume on another machine keeps them
         state = {"recipe": name, "preset": preset, "variant": variant or recipe.stage,
                  "init_from": None if init_from is None else str(init_from),
+                 "overrides": list(overrides),
                  "phases": [p.name for p in recipe.phases], "done": []}
         _check_start(recipe, state, overrides, model_dir)
         make_dir(run_dir, "--run-dir")
         save_json(state, record)
+    else:
+        overrides = _resume_overrides(state, overrides, run_dir)
     start, last, result = time.monotonic(), None, {}
     previous = state["init_from"]  # a recipe folder: loop.prepare resolves it
     for phase in recipe.phases:
@@ -172,6 +176,22 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
     return {"recipe": name, "run_dir": str(run_dir), "done": list(state["done"]),
             "finished": finished, "phases": result,
             "policy": str(run_dir / "policy.npz") if finished else None, "last": last}
+
+
+def _resume_overrides(state: dict, given: tuple[str, ...], run_dir: Path) -> tuple[str, ...]:
+    """The `--set` entries a resumed recipe runs with: those it was started with (so a phase
+    not yet begun gets them too, whether or not the resume repeats them), then the resume's own,
+    of which only `loop.RESUMABLE_OVERRIDES` may be new."""
+    from mjxfoot import config_io
+    from mjxfoot.rl import loop
+
+    started = tuple(state.get("overrides", ()))
+    for o in given:
+        if o not in started and config_io.override_key(o) not in loop.RESUMABLE_OVERRIDES:
+            raise ConfigError(f"--resume: override {o!r} would change the recipe in {run_dir}, "
+                              f"started with {list(started)}; only {loop.RESUMABLE_OVERRIDES} "
+                              "may change when resuming")
+    return started + tuple(o for o in given if o not in started)
 
 
 def _check_start(recipe: Recipe, state: dict, overrides, model_dir) -> None:
