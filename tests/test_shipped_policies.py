@@ -106,39 +106,38 @@ def test_stage2_walks_the_foot_built_with_spatial_edges(stage2, model_dir):
     (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", ["solref=-1e4:-5e2"])])
 def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, model_dir):
     """The Gait2354 pair (docs/results.md): each tracks its floor clip at the trial's 1.02 m/s,
-    the flex policy on the softer contact it was trained on."""
+    the flex policy on the softer contact it was trained on; both last trained with the stance
+    term."""
     policy = NumpyPolicy.load(CHECKOUT / path)
     env = policy.meta["config"]["env"]
-    assert (env["clip"], env["foot"], env["target_speed"]) == (clip, foot, 1.02)
+    assert (env["clip"], env["foot"], env["target_speed"], env["weights"]["stance"]) == (
+        clip, foot, 1.02, 150.0)
     out = walks_in_mujoco_c(policy, variant, model_dir, speed=1.02)
     assert out["eval/target_rmse_deg"] < 5.0, out
 
 
 @pytest.mark.skipif(not G2354_PLATES.is_file(), reason=f"no Gait2354 plates at {G2354_PLATES}")
-@pytest.mark.parametrize("rigid_path,flex_path,min_corr,max_impact,over_rigid", [
+@pytest.mark.parametrize("rigid_path,flex_path,min_corr,max_impact", [
     # the recommended pair on its own clip (the Gait2354 plates are another trial's): here
     # correlation 0.85 flex, 0.89 rigid, impact 0.96 / 0.99 BW; 12 episodes of 10 s in
-    # docs/results.md: 0.888 / 0.848, 0.80 / 0.97. With the stance phase the rigid foot's curve
-    # follows the plates too, so only the deformable foot's own bounds are checked
-    (STAGE1, STAGE2, 0.78, 1.1, False),
-    # the Gait2354 pair, on the trial's own clip: here 0.76 / 0.58, 1.30 / 1.39 BW; 12 episodes:
-    # 0.815 / 0.593, 1.26 / 1.51
-    (G2354_RIGID, G2354_FLEX, 0.70, 1.35, True)], ids=["recommended", "gait2354"])
+    # docs/results.md: 0.888 / 0.848, 0.80 / 0.97
+    (STAGE1, STAGE2, 0.78, 1.1),
+    # the Gait2354 pair, on the trial's own clip: here 0.86 / 0.89, 0.83 / 0.92 BW; 12 episodes:
+    # 0.866 / 0.881, 0.73 / 0.86
+    (G2354_RIGID, G2354_FLEX, 0.78, 1.0)], ids=["recommended", "gait2354"])
 def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_corr, max_impact,
-                                                  over_rigid, tmp_path, model_dir):
+                                                  tmp_path, model_dir):
     """Two 6 s episodes of each foot in MuJoCo C against the Gait2354 plates: the deformable
-    foot's stance curve follows the plates (`over_rigid`: better than the rigid one's, with less
-    impact), and its peak and early heel forces stay below rigid's (the paper's contrasts)."""
+    foot's stance curve follows the plates with no impact spike, and its peak and early heel
+    forces stay below rigid's (the paper's contrasts). Trained with the stance term, the rigid
+    foot's curve follows them as closely, so it is not the bound."""
     from mjxfoot.analysis.analyze import analyze
 
     out = analyze(f"rigid={rigid_path},flex={flex_path}", ["rigid", "flex"], str(tmp_path),
                   episodes=2, steps=300, engine="c", mot=str(G2354_PLATES),
                   model_dir=model_dir)
-    rigid, flex = out["human"]["rigid"], out["human"]["flex"]
+    flex = out["human"]["flex"]
     assert flex["stance_correlation"] >= min_corr, out["human"]
     assert flex["impact_bw_sim"] <= max_impact, out["human"]
-    if over_rigid:
-        assert flex["stance_correlation"] >= rigid["stance_correlation"] + 0.1, out["human"]
-        assert flex["impact_bw_sim"] <= rigid["impact_bw_sim"], out["human"]
     for key in ("peak_grf_N", "heel_force_early_N"):
         assert out["flex"][key]["mean"] < out["rigid"][key]["mean"], key
