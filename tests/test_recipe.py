@@ -156,6 +156,13 @@ def test_a_cut_recipe_resumes_with_its_own_settings_and_refuses_new_ones(model_d
     scales = [json.loads((run_dir / p / "config.json").read_text())["env"]["joint_vel_scale"]
               for p in PHASES[:2]]
     assert scales == [0.2, 0.2]
+    # a record from before recipes kept their entries: the repeated command resumes it
+    record = json.loads((run_dir / recipe.RECIPE_FILE).read_text())
+    del record["overrides"]
+    (run_dir / recipe.RECIPE_FILE).write_text(json.dumps(record))
+    old = _train(run_dir, "--set", "env.joint_vel_scale=0.2", "--max-iterations", "1",
+                 resume=True)
+    assert old["done"] == ["1-scratch", "2-kq2"]
 
 
 def test_curves_of_a_recipe_folder_read_as_one_chain(chain, tmp_path):

@@ -188,11 +188,15 @@ def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: 
 def _resume_overrides(state: dict, given: tuple[str, ...], run_dir: Path) -> tuple[str, ...]:
     """The `--set` entries a resumed recipe runs with: those it was started with (so a phase
     not yet begun gets them too, whether or not the resume repeats them), then the resume's own,
-    of which only `loop.RESUMABLE_OVERRIDES` may be new."""
+    of which only `loop.RESUMABLE_OVERRIDES` may be new. A record written before recipes kept
+    their entries has none: there the resume's entries stand for the start's, and a cut phase
+    still refuses those that would change its run (`_phase_run`)."""
     from mjxfoot import config_io
     from mjxfoot.rl import loop
 
-    started = tuple(state.get("overrides", ()))
+    if "overrides" not in state:
+        return tuple(given)
+    started = tuple(state["overrides"])
     for o in given:
         if o not in started and config_io.override_key(o) not in loop.RESUMABLE_OVERRIDES:
             raise ConfigError(f"--resume: override {o!r} would change the recipe in {run_dir}, "
