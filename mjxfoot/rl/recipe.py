@@ -47,7 +47,8 @@ SOFT_FOOT = "env.foot=solref=-1e4:-5e2"
 """The deformable foot's contact 5 times softer than Table I's default (docs/analysis.md)."""
 STANCE = "env.weights.stance=150"
 """The optional stance term (docs/environment.md) at the weight that met the plates' stance."""
-FLOOR_ENV = TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5, FLOOR_CLIP["rigid"])
+HIP5_ENV = TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5)
+"""`3-hip5`'s settings, which every phase after it keeps (stage 2's included)."""
 SMALL_RUN = ("eval_every=10", "ppo.worlds=256", "ppo.minibatches=4", "eval_worlds=16")
 """The `paper` entries of stage 1's fine-tunes on the floor clip: 256 worlds (a CPU runs them)."""
 STAGE_VARIANTS = {"rigid": ("rigid",), "flex": ("flex", "flex-native")}
@@ -79,18 +80,17 @@ RECIPES = {
         Phase("1-scratch", SCRATCH_ENV, ("total_steps=26214400", "eval_every=50")),
         Phase("2-kq2", TRACKING_ENV + ("ppo.critic_warmup_iterations=5",),
               ("total_steps=29491200", "eval_every=25")),
-        Phase("3-hip5", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5),
-              ("total_steps=28835840", "eval_every=25")),
+        Phase("3-hip5", HIP5_ENV, ("total_steps=28835840", "eval_every=25")),
         # a fine-tune small enough for a CPU: it was run with 256 worlds in MuJoCo C
-        Phase("4-floor", FLOOR_ENV, ("total_steps=1540096",) + SMALL_RUN),
+        Phase("4-floor", HIP5_ENV + (FLOOR_CLIP["rigid"],), ("total_steps=1540096",) + SMALL_RUN),
         # the feet on the floor when the clip's are: the stance, and the stage 2 trained from
         # it, close to the force plates' (docs/analysis.md, "The stance term")
-        Phase("5-stance", FLOOR_ENV + (STANCE,), ("total_steps=745472",) + SMALL_RUN),
+        Phase("5-stance", HIP5_ENV + (FLOOR_CLIP["rigid"], STANCE),
+              ("total_steps=745472",) + SMALL_RUN),
     )),
     # made models/policies/stage2_flex.npz from stage1_rigid (docs/results.md)
     "stage2": Recipe("flex", (
-        Phase("1-floor-soft", TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5,
-                                              FLOOR_CLIP["flex"], SOFT_FOOT),
+        Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT),
               ("total_steps=7864320", "eval_every=10")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
