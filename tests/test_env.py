@@ -333,6 +333,60 @@ def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
             assert float(terms["com_height"]) == pytest.approx(want, rel=0.01, abs=2e-3)
 
 
+def test_grf_term_reads_the_floors_force_from_the_centre_of_mass(model_dir):
+    """The optional vertical-force term: the body's vertical momentum changes by gravity and the
+    floor alone, so the force it reads over a control step of the deformable foot is MuJoCo's
+    summed contact normal force over that step's substeps (one substep late: the velocities a
+    step leaves are its last forward's) within 0.01 BW, under random excitations that make it
+    swing from 0.6 to 2.7 BW. Its target is the floor clip's implied force (0.71-1.28 BW,
+    `retarget.stance`'s report of it), and the term pays 1 on it, exp(-1) one scale off."""
+    import mujoco
+
+    from mjxfoot.envs import rewards
+    from mjxfoot.envs.reference import interpolate
+    from mjxfoot.rollout.c import c_env, reference_state, view
+
+    cfg = dataclasses.replace(EnvConfig.tiny(), variant="flex",
+                              clip="models/clips/opensim_walk_cycle_floor_flex.npz")
+    env = c_env(cfg, model_dir)
+    m = env.built.model
+    d = mujoco.MjData(m)
+    assert 0.66 < float(env.grf_ref.min()) < 0.76 and 1.22 < float(env.grf_ref.max()) < 1.34
+    bw, frame = float(np.sum(m.body_mass)) * env.gravity, np.zeros(6)
+
+    def floor_force():
+        total = 0.0
+        for i in range(d.ncon):
+            mujoco.mj_contactForce(m, d, i, frame)
+            total += (d.contact[i].frame.reshape(3, 3).T @ frame[:3])[2]
+        return abs(total) / bw
+
+    reference_state(env, m, d, 0.3)
+    rng = np.random.default_rng(0)
+    mujoco.mj_step(m, d)  # from here on every velocity read is one substep late alike
+    before, last = float(view(m, d, env.pelvis).com_vel[2]), floor_force()
+    read, summed = [], []
+    for _ in range(8):
+        d.ctrl[:] = rng.uniform(0.0, 1.0, m.nu)
+        forces = [last]
+        for _ in range(cfg.substeps):
+            mujoco.mj_step(m, d)
+            forces.append(floor_force())
+        after = float(view(m, d, env.pelvis).com_vel[2])
+        read.append(float(rewards.vertical_force(before, after, cfg.ctrl_dt, env.gravity)))
+        summed.append(np.mean(forces[:-1]))
+        before, last = after, forces[-1]
+    np.testing.assert_allclose(read, summed, atol=0.01)
+    assert min(summed) < 0.9 and max(summed) > 1.5
+    t = jnp.asarray(0.5)
+    f_ref = float(interpolate(env.ref, env.grf_ref, t - 0.5 * cfg.ctrl_dt))
+    vz = jnp.asarray(0.1)
+    on = env.grf_term(vz, vz - (f_ref - 1.0) * env.gravity * cfg.ctrl_dt, t)
+    off = env.grf_term(vz, vz - (f_ref - 1.0 + cfg.grf_scale) * env.gravity * cfg.ctrl_dt, t)
+    assert float(on) == pytest.approx(1.0, abs=1e-4)
+    assert float(off) == pytest.approx(np.exp(-1.0), abs=1e-3)
+
+
 def test_a_stance_weight_on_the_native_foot_is_refused(model_dir):
     """flex-native's feet are flex vertices, not geoms: the term has nothing to read there, so a
     weight on it stops before any training, naming the field and what to do."""

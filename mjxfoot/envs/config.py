@@ -13,8 +13,9 @@ FLEX_EDGES = ("equality", "linear")
 @dataclasses.dataclass(frozen=True)
 class RewardWeights:
     """r = 50 r_q + 0.1 r_qdot + 1 r_act + 5 r_vel + 100 r_healthy (the paper's weights), plus
-    the optional landing, stance and centre-of-mass height terms beyond the paper (0: off; they
-    are logged as `reward/landing`, `reward/stance` and `reward/com_height` at any weight)."""
+    the optional landing, stance, centre-of-mass height and vertical-force terms beyond the paper
+    (0: off; they are logged as `reward/landing`, `reward/stance`, `reward/com_height` and
+    `reward/grf` at any weight)."""
 
     joint_pos: float = 50.0
     joint_vel: float = 0.1
@@ -24,6 +25,7 @@ class RewardWeights:
     landing: float = 0.0
     stance: float = 0.0
     com_height: float = 0.0
+    grf: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +74,10 @@ class EnvConfig:
     simulated foot h over the floor counts as down by exp(-h / h_s)."""
     com_height_scale: float = 0.01
     """s of the centre-of-mass height term (m): r_com = exp(-((z_com - z*_com) / s)^2)."""
+    grf_scale: float = 0.2
+    """s of the vertical-force term (body weights): r_grf = exp(-((f - f*) / s)^2), f the
+    total vertical ground force over the control step from the centre of mass's momentum, f*
+    the clip's (`reference.implied_forces`)."""
     joint_pos_scale: float = 2.0
     """k in r_q = exp(-k sum_j w_j (q_j - q*_j)^2), rad^-2."""
     joint_pos_weights: tuple[str, ...] = ()

@@ -28,6 +28,7 @@ from mjxfoot.envs.reference import (
     frame_at,
     from_clip,
     ground,
+    implied_forces,
     interpolate,
     lookup,
     phase,
@@ -192,6 +193,10 @@ class ImitationEnv:
         # [T] the reference's centre-of-mass height over the floor: the com_height term's target
         self.com_height_ref = jnp.asarray(
             com_heights(self.ref, m, self.built.skeletal_qpos, self.pelvis), jnp.float32)
+        self.gravity = float(-m.opt.gravity[2])
+        # [T] the total vertical ground force its centre of mass asks (BW): the grf term's target
+        self.grf_ref = jnp.asarray(
+            implied_forces(self.ref, np.asarray(self.com_height_ref), self.gravity), jnp.float32)
         self.obs_layout = self._layout()
         self.obs_size = max(s.stop for s in self.obs_layout.values())
 
@@ -281,7 +286,7 @@ class ImitationEnv:
         data = self.physics.step(state.data, excitation(action))
         info = {**state.info, "step": state.info["step"] + 1}
         view = self.view(data)
-        terms, causes = self.terms(view, info)
+        terms, causes = self.terms(view, info, self._com_vel(state.data)[2])
         fallen = any_fall(causes)
         w = self.config.weights
         reward = sum(getattr(w, k) * v for k, v in terms.items())
@@ -297,10 +302,12 @@ class ImitationEnv:
     @staticmethod
     def _term_names():
         return ("joint_pos", "joint_vel", "activation", "forward_vel", "healthy", "landing",
-                "stance", "com_height")
+                "stance", "com_height", "grf")
 
-    def terms(self, view: SimView, info):
-        """(reward terms, fall causes) of a state at the time `info` gives."""
+    def terms(self, view: SimView, info, com_vz_before=None):
+        """(reward terms, fall causes) of a state at the time `info` gives; `com_vz_before`:
+        the centre of mass's vertical velocity a control step earlier (m/s), which the grf term
+        needs (without it the step's force reads as 1 BW)."""
         cfg = self.config
         q, v = view.qpos[self.skel_q], view.qvel[self.skel_v]
         t = self._time(info)
@@ -322,8 +329,17 @@ class ImitationEnv:
             "com_height": rewards.com_height(
                 view.subtree_com[self.pelvis, 2] - self.floor_height,
                 interpolate(self.ref, self.com_height_ref, t), cfg.com_height_scale),
+            "grf": self.grf_term(com_vel[2], com_vz_before, t),
         }
         return terms, causes
+
+    def grf_term(self, vz, vz_before, t: jnp.ndarray) -> jnp.ndarray:
+        """The grf term of the control step ending at reference time t (s): the step's mean
+        vertical ground force against the reference's at the step's middle."""
+        dt = self.config.ctrl_dt
+        f = rewards.vertical_force(vz if vz_before is None else vz_before, vz, dt, self.gravity)
+        f_ref = interpolate(self.ref, self.grf_ref, t - 0.5 * dt)
+        return rewards.grf(f, f_ref, self.config.grf_scale)
 
     def stance_term(self, view: SimView, t: jnp.ndarray) -> jnp.ndarray:
         """The stance term at reference time t (s): the feet down when the clip's are."""

@@ -10,6 +10,7 @@ from flax import struct
 
 from mjxfoot import constants as c
 from mjxfoot.model.build import bodies_below, foot_floor_geoms, touches_floor
+from mjxfoot.retarget import signal as sig
 from mjxfoot.retarget.clip import Clip
 
 
@@ -114,6 +115,17 @@ def com_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray
     floor = model.geom(c.FLOOR_GEOM).id
     return np.array([data.subtree_com[body, 2] - data.geom_xpos[floor, 2]
                      for data in posed_frames(ref, model, skeletal_qpos)])
+
+
+def implied_forces(ref: Reference, com_z: np.ndarray, gravity: float,
+                   cutoff_hz: float = 6.0) -> np.ndarray:
+    """[T] the total vertical ground force (body weights) the reference's centre of mass asks of
+    the floor, 1 + z''/g of its height `com_z` [T] (m; `com_heights`), twice differenced round
+    the loop and low-passed at `cutoff_hz` (what `retarget.stance.implied_grf` reports of a
+    clip): the vertical-force term's target."""
+    fps = 1.0 / ref.dt
+    acc = sig.velocities(sig.velocities(np.asarray(com_z)[:, None], fps, True), fps, True)[:, 0]
+    return 1.0 + sig.lowpass(acc, fps, cutoff_hz, loop=True) / gravity
 
 
 def _between(ref: Reference, t: jnp.ndarray):

@@ -18,6 +18,12 @@
   reference's height (`reference.com_heights`). The vertical ground force is m (g + z''_com), so
   this shapes the loading from kinematics alone, no force plates; beyond the paper (weight 0 by
   default: `EnvConfig.weights.com_height`, s `EnvConfig.com_height_scale`)
+- grf         r_grf  = exp(-((f - f*) / s)^2): f = 1 + (v_z,com(t) - v_z,com(t - dt)) / (g dt),
+  the total vertical ground force over the control step in body weights (the body's vertical
+  momentum changes only by gravity and the floor), f* the reference's 1 + z''*_com/g
+  (`reference.implied_forces`) at the step's middle: the loading curve from the clip's
+  kinematics, no force plates; beyond the paper (weight 0 by default: `EnvConfig.weights.grf`,
+  s `EnvConfig.grf_scale`)
 The tracked joints are the independent skeletal joints without the root translation (the root's
 three rotations, hip x3, knee, ankle, subtalar, mtp per leg): no flex DoF, so the terms mean the
 same for the rigid and the flex model.
@@ -65,3 +71,13 @@ def stance(height, down, h_s):
     `height` (m) over the floor counts as down by exp(-height / h_s); `down` is 0 or 1 a foot."""
     contact = jnp.exp(-jnp.maximum(height, 0.0) / h_s)
     return -jnp.mean((contact - down) ** 2)
+
+
+def vertical_force(vz_before, vz_after, dt, g):
+    """The mean total vertical ground force (body weights) over a control step of dt (s), from
+    the centre of mass's vertical velocity before and after it (m/s); g > 0 (m/s^2)."""
+    return 1.0 + (vz_after - vz_before) / (g * dt)
+
+
+def grf(f, f_ref, s):
+    return jnp.exp(-(((f - f_ref) / s) ** 2))

@@ -92,6 +92,7 @@ def run_episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> di
     out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False,
            "causes": ()}
     w = env.config.weights
+    vz = float(view(m, d, env.pelvis).com_vel[2])
     for k in range(steps):
         d.ctrl[:] = excitation(policy(obs), np)
         for _ in range(env.config.substeps):
@@ -103,7 +104,8 @@ def run_episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> di
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             out["fell"], out["causes"] = True, ("nonfinite",)
             break
-        terms, causes = env.terms(seen, info)
+        terms, causes = env.terms(seen, info, vz)
+        vz = float(seen.com_vel[2])
         err = np.asarray(env.tracking_error(seen, info))
         out["ret"] += float(sum(getattr(w, n) * float(v) for n, v in terms.items()))
         out["length"] += 1
