@@ -1,5 +1,5 @@
 """Recipes (mjxfoot/rl/recipe.py): a shipped policy's chain of runs in one command. The stage-1
-recipe at the paper preset is the shipped stage1_rigid's config; in tiny runs its five
+recipe at the paper preset is the shipped stage1_rigid's config; in tiny runs its six
 phases chain their warm starts, a cut recipe resumes where it stopped, and bad input is refused
 without touching a run."""
 
@@ -19,7 +19,7 @@ from mjxfoot.rl.config import resolve
 pytestmark = pytest.mark.slow
 
 # 2 iterations of 4 worlds x 4 steps a phase, MuJoCo C (tiny's backend on a CPU), no evaluation
-PHASES = ("1-scratch", "2-kq2", "3-hip5", "4-floor", "5-stance")
+PHASES = ("1-scratch", "2-kq2", "3-hip5", "4-floor", "5-stance", "6-grf")
 TINY = ("ppo.worlds=4", "ppo.unroll=4", "ppo.epochs=1", "ppo.minibatches=2", "total_steps=32",
         "eval_worlds=0")
 
@@ -43,7 +43,7 @@ def chain(tmp_path_factory, model_dir):
 
 def test_the_stage1_recipe_is_the_shipped_policys_config():
     """Its last phase at the paper preset resolves to stage1_rigid's env and PPO settings,
-    and its five budgets add up to that policy's 86.8 M steps, in whole PPO iterations."""
+    and its six budgets add up to that policy's 88.7 M steps, in whole PPO iterations."""
     phases = recipe.RECIPES["stage1"].phases
     cfgs = [resolve("paper", "rigid", "ppo", recipe.phase_overrides(p, "paper", ()))
             for p in phases]
@@ -54,17 +54,19 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
         config_io.from_dict(EnvConfig, shipped["env"], "stage1_rigid.config.json"))))
     assert {**last["env"], "impl": None} == {**read_back, "impl": None}
     # fields added since, at defaults that keep the shipped training: the centre-of-mass term's
-    # scale (its weight, 0, sits in `weights`); the last phase trained with the stance term
+    # scale (its weight, 0, sits in `weights`); the last two phases trained with the stance
+    # term, the last with the vertical-force term
     assert set(read_back) - set(shipped["env"]) <= {"com_height_scale"}
     assert read_back["weights"]["landing"] == read_back["weights"]["com_height"] == 0.0
-    assert [c.env.weights.stance for c in cfgs] == [0.0] * 4 + [150.0]
+    assert [c.env.weights.stance for c in cfgs] == [0.0] * 4 + [150.0] * 2
+    assert [c.env.weights.grf for c in cfgs] == [0.0] * 5 + [50.0]
     assert last["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage1_rigid.npz")
     assert sum(c.total_steps for c in cfgs) == (policy.meta["init_env_steps"]
                                                 + policy.meta["env_steps"])
     assert all(c.total_steps % (c.ppo.worlds * c.ppo.unroll) == 0 for c in cfgs)
-    assert [c.env.joint_pos_scale for c in cfgs] == [0.5, 2.0, 2.0, 2.0, 2.0]
-    assert [c.ppo.worlds for c in cfgs] == [4096, 4096, 4096, 256, 256]  # fine-tunes: 256
+    assert [c.env.joint_pos_scale for c in cfgs] == [0.5, 2.0, 2.0, 2.0, 2.0, 2.0]
+    assert [c.ppo.worlds for c in cfgs] == [4096, 4096, 4096, 256, 256, 256]  # fine-tunes: 256
     assert cfgs[-1].env.clip == "models/clips/opensim_walk_cycle_floor.npz"
     # a preset other than paper keeps its own budget: tiny runs the chain in minutes
     tiny = resolve("tiny", "rigid", "ppo", recipe.phase_overrides(phases[0], "tiny", ()))
@@ -73,7 +75,7 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
 
 def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
     """At the paper preset it resolves to stage2_flex's env and PPO settings (the floor clip, the
-    softer contact) and its budget is that policy's 7.86 M steps."""
+    softer contact, the vertical-force term) and its budget is that policy's 7.86 M steps."""
     (phase,) = recipe.RECIPES["stage2"].phases
     cfg = resolve("paper", "flex", "ppo", recipe.phase_overrides(phase, "paper", ()))
     shipped = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
@@ -82,6 +84,7 @@ def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
         config_io.from_dict(EnvConfig, shipped["env"], "stage2_flex.config.json"))))
     assert {**env, "impl": None} == {**read_back, "impl": None}
     assert env["foot"] == ["solref=-1e4:-5e2"]
+    assert env["weights"]["grf"] == 50.0 and env["weights"]["stance"] == 0.0
     assert json.loads(json.dumps(config_io.to_dict(cfg)))["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage2_flex.npz")
     assert cfg.total_steps == policy.meta["env_steps"]
@@ -101,17 +104,18 @@ def test_each_phase_starts_from_the_last_with_its_own_settings(chain):
     run_dir, _, _ = chain
     cfgs = [json.loads((run_dir / p / "config.json").read_text())
             for p in PHASES]
-    assert [c["env"]["joint_pos_scale"] for c in cfgs] == [0.5, 2.0, 2.0, 2.0, 2.0]
-    assert [c["ppo"]["critic_warmup_iterations"] for c in cfgs] == [0, 5, 3, 3, 3]
-    assert [c["env"]["clip"].endswith("_floor.npz") for c in cfgs] == [False] * 3 + [True] * 2
-    assert [c["env"]["weights"]["stance"] for c in cfgs] == [0.0] * 4 + [150.0]
+    assert [c["env"]["joint_pos_scale"] for c in cfgs] == [0.5, 2.0, 2.0, 2.0, 2.0, 2.0]
+    assert [c["ppo"]["critic_warmup_iterations"] for c in cfgs] == [0, 5, 3, 3, 3, 3]
+    assert [c["env"]["clip"].endswith("_floor.npz") for c in cfgs] == [False] * 3 + [True] * 3
+    assert [c["env"]["weights"]["stance"] for c in cfgs] == [0.0] * 4 + [150.0] * 2
+    assert [c["env"]["weights"]["grf"] for c in cfgs] == [0.0] * 5 + [50.0]
     assert cfgs[2]["env"]["joint_pos_weights"] == [
         "mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
     assert all(c["ppo"]["worlds"] == 4 and c["total_steps"] == 32 for c in cfgs)  # --set: all
     exports = [NumpyPolicy.load(run_dir / p / "policy.npz") for p in PHASES]
-    assert [e.meta["init_env_steps"] for e in exports] == [0, 32, 64, 96, 128]
-    assert (run_dir / "policy.npz").read_bytes() == (run_dir / "5-stance/policy.npz").read_bytes()
-    assert warm_start.resolve_init(run_dir) == run_dir / "5-stance"  # --init-from the recipe folder
+    assert [e.meta["init_env_steps"] for e in exports] == [0, 32, 64, 96, 128, 160]
+    assert (run_dir / "policy.npz").read_bytes() == (run_dir / "6-grf/policy.npz").read_bytes()
+    assert warm_start.resolve_init(run_dir) == run_dir / "6-grf"  # --init-from the recipe folder
 
 
 def test_a_finished_recipe_resumed_trains_nothing_more(chain):
@@ -174,7 +178,8 @@ def test_curves_of_a_recipe_folder_read_as_one_chain(chain, tmp_path):
     runs = curves.load_runs(run_dir, "rigid")
     steps = [[r["env_steps"] for r in rows if "train/reward_per_step" in r]
              for rows in runs.values()]
-    assert steps == [[16, 32], [48, 64], [80, 96], [112, 128], [144, 160]]  # counted on
+    assert steps == [[16, 32], [48, 64], [80, 96], [112, 128], [144, 160],
+                     [176, 192]]  # counted on
 
 
 def test_an_unfinished_recipe_folder_names_its_phases_exports(chain, tmp_path):

@@ -67,27 +67,27 @@ def walks_in_mujoco_c(policy, variant, model_dir, flex_edges=None, speed=1.25):
 
 def test_stage1_walks_the_rigid_feet(stage1, model_dir):
     """Stage 1 recipe: three PPO runs on one H100 (84.5 M control steps), its floor phase on a
-    CPU (1.54 M), then its stance phase on one H100 (0.75 M). MuJoCo C 4.2, 4 worlds, seed 0: 4
-    of 4 walk 10 s of the floor clip at 1.24 m/s, 3.24 deg over hip, knee and ankle (64 worlds:
-    3.04 deg, docs/results.md)."""
-    assert stage1.meta["init_env_steps"] == 86_081_536  # the recipe's first four runs
-    assert stage1.meta["env_steps"] == 745_472
+    CPU (1.54 M), its stance phase on one H100 (0.75 M), then its vertical-force phase on a CPU
+    (1.92 M). MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s of the floor clip at 1.24 m/s,
+    3.16 deg over hip, knee and ankle (64 worlds: 3.16 deg, docs/results.md)."""
+    assert stage1.meta["init_env_steps"] == 86_827_008  # the recipe's first five runs
+    assert stage1.meta["env_steps"] == 1_916_928
     env = stage1.meta["config"]["env"]
-    assert (env["clip"], env["weights"]["stance"]) == (
-        "models/clips/opensim_walk_cycle_floor.npz", 150.0)
+    assert (env["clip"], env["weights"]["stance"], env["weights"]["grf"]) == (
+        "models/clips/opensim_walk_cycle_floor.npz", 150.0, 50.0)
     out = walks_in_mujoco_c(stage1, "rigid", model_dir)
     assert out["eval/target_rmse_deg"] < 3.6, out
 
 
 def test_stage2_walks_the_deformable_feet(stage2, model_dir):
     """Stage 2 recipe from that stage 1 on one H100 (7.86 M control steps), on the floor clip
-    with the softer contact. MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.30 m/s, 3.22
-    deg (64 worlds: 3.25 deg, docs/results.md)."""
-    assert stage2.meta["init_env_steps"] == 86_827_008  # stage 1's five runs
+    with the softer contact and the vertical-force term. MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4
+    walk 10 s at 1.28 m/s, 3.23 deg (64 worlds: 3.13 deg, docs/results.md)."""
+    assert stage2.meta["init_env_steps"] == 88_743_936  # stage 1's six runs
     assert stage2.meta["env_steps"] == 7_864_320
     env = stage2.meta["config"]["env"]
-    assert (env["clip"], env["foot"]) == ("models/clips/opensim_walk_cycle_floor_flex.npz",
-                                          ["solref=-1e4:-5e2"])
+    assert (env["clip"], env["foot"], env["weights"]["grf"]) == (
+        "models/clips/opensim_walk_cycle_floor_flex.npz", ["solref=-1e4:-5e2"], 50.0)
     out = walks_in_mujoco_c(stage2, "flex", model_dir)
     assert out["flex_edges"] == "linear"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 3.6, out
@@ -101,17 +101,18 @@ def test_stage2_walks_the_foot_built_with_spatial_edges(stage2, model_dir):
     assert out["eval/target_rmse_deg"] < 3.6, out
 
 
-@pytest.mark.parametrize("path,variant,clip,foot", [
-    (G2354_RIGID, "rigid", "models/clips/gait2354_cycle_floor.npz", []),
-    (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", ["solref=-1e4:-5e2"])])
-def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, model_dir):
+@pytest.mark.parametrize("path,variant,clip,foot,stance", [
+    (G2354_RIGID, "rigid", "models/clips/gait2354_cycle_floor.npz", [], 150.0),
+    (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", ["solref=-1e4:-5e2"],
+     0.0)])
+def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, stance, model_dir):
     """The Gait2354 pair (docs/results.md): each tracks its floor clip at the trial's 1.02 m/s,
-    the flex policy on the softer contact it was trained on; both last trained with the stance
-    term."""
+    the flex policy on the softer contact it was trained on; both last trained with the
+    vertical-force term, the rigid one with the stance term too (as stage 1's last phase)."""
     policy = NumpyPolicy.load(CHECKOUT / path)
     env = policy.meta["config"]["env"]
-    assert (env["clip"], env["foot"], env["target_speed"], env["weights"]["stance"]) == (
-        clip, foot, 1.02, 150.0)
+    assert (env["clip"], env["foot"], env["target_speed"], env["weights"]["stance"],
+            env["weights"]["grf"]) == (clip, foot, 1.02, stance, 50.0)
     out = walks_in_mujoco_c(policy, variant, model_dir, speed=1.02)
     assert out["eval/target_rmse_deg"] < 5.0, out
 
@@ -119,18 +120,21 @@ def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, model_d
 @pytest.mark.skipif(not G2354_PLATES.is_file(), reason=f"no Gait2354 plates at {G2354_PLATES}")
 @pytest.mark.parametrize("rigid_path,flex_path,min_corr,max_impact", [
     # the recommended pair on its own clip (the Gait2354 plates are another trial's): here
-    # correlation 0.85 flex, 0.89 rigid, impact 0.96 / 0.99 BW; 12 episodes of 10 s in
-    # docs/results.md: 0.888 / 0.848, 0.80 / 0.97
-    (STAGE1, STAGE2, 0.78, 1.1),
-    # the Gait2354 pair, on the trial's own clip: here 0.86 / 0.89, 0.83 / 0.92 BW; 12 episodes:
-    # 0.866 / 0.881, 0.73 / 0.86
-    (G2354_RIGID, G2354_FLEX, 0.78, 1.0)], ids=["recommended", "gait2354"])
+    # correlation 0.95 flex, 0.90 rigid, impact 0.80 / 0.94 BW; 12 episodes of 10 s in
+    # docs/results.md: 0.950 / 0.843, 0.73 / 1.02
+    (STAGE1, STAGE2, 0.90, 1.0),
+    # the Gait2354 pair, on the trial's own clip: here 0.96 / 0.96, 0.76 / 0.77 BW; 12 episodes:
+    # 0.965 / 0.959, 0.76 / 0.75
+    (G2354_RIGID, G2354_FLEX, 0.90, 1.0)], ids=["recommended", "gait2354"])
 def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_corr, max_impact,
                                                   tmp_path, model_dir):
     """Two 6 s episodes of each foot in MuJoCo C against the Gait2354 plates: the deformable
-    foot's stance curve follows the plates with no impact spike, and its peak and early heel
-    forces stay below rigid's (the paper's contrasts). Trained with the stance term, the rigid
-    foot's curve follows them as closely, so it is not the bound."""
+    foot's stance curve follows the plates with no impact spike, the largest force of an
+    episode is at most 1.75 BW on average (here 1.55 and 1.39), and its early heel force stays
+    below rigid's (the paper's contrast; here 428 against 523 N and 316 against 432). Two
+    episodes do not tell the peak forces apart (here 919 against 926 N), so the peak-GRF
+    contrast is left to the 12-episode analysis. Trained with the stance and vertical-force
+    terms, the rigid foot's curve follows the plates as closely, so it is not the bound."""
     from mjxfoot.analysis.analyze import analyze
 
     out = analyze(f"rigid={rigid_path},flex={flex_path}", ["rigid", "flex"], str(tmp_path),
@@ -139,5 +143,6 @@ def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_cor
     flex = out["human"]["flex"]
     assert flex["stance_correlation"] >= min_corr, out["human"]
     assert flex["impact_bw_sim"] <= max_impact, out["human"]
-    for key in ("peak_grf_N", "heel_force_early_N"):
-        assert out["flex"][key]["mean"] < out["rigid"][key]["mean"], key
+    assert out["flex"]["peak_grf_bw"]["mean"] <= 1.75, out["flex"]["peak_grf_bw"]
+    assert (out["flex"]["heel_force_early_N"]["mean"]
+            < out["rigid"]["heel_force_early_N"]["mean"])

@@ -1,15 +1,17 @@
 """Recipes: the shipped policies' training as named chains of runs, one command each.
 
-Stage 1, `stage1_rigid`, was trained in five runs, each warm-started from the last
+Stage 1, `stage1_rigid`, was trained in six runs, each warm-started from the last
 (docs/results.md, "Stage 1"). First from scratch at a loose tracking scale, k_q = 0.5: at the
 paper's 2, r_q pays 0.001 of its 1 at an early policy's 13-36 deg errors and so carries next to
 no gradient. Then at the paper's k_q = 2. Then with hip, knee and ankle weighted in r_q and the
 MTP joints out of it: the clip holds them at 0, and they took 60 % of r_q's error. Then on the
 floor clip, whose feet stand on the floor over the stances, as stage 2's does (the grounded
-clip holds the leading heel 2 cm up; docs/analysis.md). Last with the stance term, which pays
+clip holds the leading heel 2 cm up; docs/analysis.md). Then with the stance term, which pays
 each foot for being on the floor when the clip's is: the stance then meets the force plates',
-and stage 2 keeps it. Stage 2 trains on the deformable foot's floor clip with the softer
-contact that moved the kinetics the paper's way (`solref=-1e4:-5e2`).
+and stage 2 keeps it. Last with the vertical-force term too, which pays the body's vertical
+ground force for following the one the clip's centre of mass asks. Stage 2 trains on the
+deformable foot's floor clip with the softer contact that moved the kinetics the paper's way
+(`solref=-1e4:-5e2`) and the vertical-force term.
 
 `mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
 `<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
@@ -18,9 +20,9 @@ recording the start (preset, `--init-from`, `--set` entries) and which phases ar
 `--init-from <run-dir>` of a recipe folder warm-starts from its last phase.
 
 A phase's budget and evaluation interval (`Phase.paper`) are the measured runs' and hold for the
-`paper` preset (4,096 worlds; `4-floor` and `5-stance` ran with 256, as their `paper` entries
-say); any other preset keeps its own `total_steps`, so `tiny` runs the whole chain in minutes on
-a CPU. `--set` overrides apply to every phase, after the phase's own.
+`paper` preset (4,096 worlds; `4-floor`, `5-stance` and `6-grf` ran with 256, as their
+`paper` entries say); any other preset keeps its own `total_steps`, so `tiny` runs the whole
+chain in minutes on a CPU. `--set` overrides apply to every phase, after the phase's own.
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ SOFT_FOOT = "env.foot=solref=-1e4:-5e2"
 """The deformable foot's contact 5 times softer than Table I's default (docs/analysis.md)."""
 STANCE = "env.weights.stance=150"
 """The optional stance term (docs/environment.md) at the weight that met the plates' stance."""
+GRF = "env.weights.grf=50"
+"""The optional vertical-force term (docs/environment.md): the loading curve the clip asks."""
 HIP5_ENV = TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5)
 """`3-hip5`'s settings, which every phase after it keeps (stage 2's included)."""
 SMALL_RUN = ("eval_every=10", "ppo.worlds=256", "ppo.minibatches=4", "eval_worlds=16")
@@ -87,10 +91,14 @@ RECIPES = {
         # it, close to the force plates' (docs/analysis.md, "The stance term")
         Phase("5-stance", HIP5_ENV + (FLOOR_CLIP["rigid"], STANCE),
               ("total_steps=745472",) + SMALL_RUN),
+        # the body's vertical ground force as the clip's centre of mass asks it: the push-off
+        # peak and the curve's shape (docs/analysis.md, "The vertical-force term")
+        Phase("6-grf", HIP5_ENV + (FLOOR_CLIP["rigid"], STANCE, GRF),
+              ("total_steps=1916928",) + SMALL_RUN),
     )),
     # made models/policies/stage2_flex.npz from stage1_rigid (docs/results.md)
     "stage2": Recipe("flex", (
-        Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT),
+        Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT, GRF),
               ("total_steps=7864320", "eval_every=10")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
