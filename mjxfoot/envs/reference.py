@@ -123,9 +123,7 @@ def implied_forces(ref: Reference, com_z: np.ndarray, gravity: float,
     the floor, 1 + z''/g of its height `com_z` [T] (m; `com_heights`), twice differenced round
     the loop and low-passed at `cutoff_hz` (what `retarget.stance.implied_grf` reports of a
     clip): the vertical-force term's target."""
-    fps = 1.0 / ref.dt
-    acc = sig.velocities(sig.velocities(np.asarray(com_z)[:, None], fps, True), fps, True)[:, 0]
-    return 1.0 + sig.lowpass(acc, fps, cutoff_hz, loop=True) / gravity
+    return sig.implied_force(com_z, 1.0 / ref.dt, gravity, cutoff_hz, loop=True)
 
 
 def _between(ref: Reference, t: jnp.ndarray):

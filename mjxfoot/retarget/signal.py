@@ -46,6 +46,15 @@ def lowpass(x: np.ndarray, fps: float, cutoff: float = 6.0, order: int = 4,
     return signal.filtfilt(b, a, x, axis=0, padlen=pad)
 
 
+def implied_force(z: np.ndarray, fps: float, gravity: float, cutoff: float = 6.0,
+                  loop: bool = False) -> np.ndarray:
+    """[T] 1 + z''/g of a centre-of-mass height z [T] (m) sampled at fps, z'' low-passed at
+    `cutoff` Hz: the total vertical ground force (body weights) the motion asks of the floor, as
+    its vertical momentum changes by gravity (g > 0, m/s^2) and the floor alone."""
+    acc = velocities(velocities(np.asarray(z)[:, None], fps, loop), fps, loop)[:, 0]
+    return 1.0 + lowpass(acc, fps, cutoff, loop=loop) / gravity
+
+
 def resample(x: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
     """[T', ...] cubic-spline resampling from fps_in to fps_out over the same time span."""
     if abs(fps_in - fps_out) < 1e-12:

@@ -145,8 +145,7 @@ def implied_grf(model: mujoco.MjModel, clip: Clip, loop: bool, contact: bool = F
         heights = floor_heights(model, clip, contact)
     com = np.array([data.subtree_com[0, 2] for data in _posed(model, clip)])
     z = com - heights.min(axis=1)
-    acc = sig.velocities(sig.velocities(z[:, None], clip.fps, loop), clip.fps, loop)[:, 0]
-    return 1.0 + sig.lowpass(acc, clip.fps, cutoff_hz, loop=loop) / -model.opt.gravity[2]
+    return sig.implied_force(z, clip.fps, -model.opt.gravity[2], cutoff_hz, loop)
 
 
 def root_offset(model: mujoco.MjModel, clip: Clip, stance: np.ndarray,
