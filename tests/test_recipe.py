@@ -74,20 +74,24 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
 
 
 def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
-    """At the paper preset it resolves to stage2_flex's env and PPO settings (the floor clip, the
-    softer contact, the vertical-force term) and its budget is that policy's 7.86 M steps."""
-    (phase,) = recipe.RECIPES["stage2"].phases
+    """At the paper preset its last phase resolves to stage2_flex's env and PPO settings (the
+    floor clip, the softest sole with the 3 cm contact band, the vertical-force term, 128
+    worlds) and its budgets are that policy's: 7.86 M steps, then 0.41 M."""
+    first, phase = recipe.RECIPES["stage2"].phases
     cfg = resolve("paper", "flex", "ppo", recipe.phase_overrides(phase, "paper", ()))
     shipped = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
     env = json.loads(json.dumps(config_io.to_dict(cfg)))["env"]
     read_back = json.loads(json.dumps(config_io.to_dict(
         config_io.from_dict(EnvConfig, shipped["env"], "stage2_flex.config.json"))))
     assert {**env, "impl": None} == {**read_back, "impl": None}
-    assert env["foot"] == ["solref=-1e4:-5e2"]
+    assert env["foot"] == ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"]
     assert env["weights"]["grf"] == 50.0 and env["weights"]["stance"] == 0.0
     assert json.loads(json.dumps(config_io.to_dict(cfg)))["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage2_flex.npz")
     assert cfg.total_steps == policy.meta["env_steps"]
+    before = resolve("paper", "flex", "ppo", recipe.phase_overrides(first, "paper", ()))
+    assert before.env.foot == ("solref=-1e4:-5e2",) and before.total_steps == 7_864_320
+    assert policy.meta["init_env_steps"] == 88_743_936 + before.total_steps  # stage 1's, then 1
 
 
 def test_a_cut_recipe_resumes_where_it_stopped(chain):

@@ -11,7 +11,8 @@ each foot for being on the floor when the clip's is: the stance then meets the f
 and stage 2 keeps it. Last with the vertical-force term too, which pays the body's vertical
 ground force for following the one the clip's centre of mass asks. Stage 2 trains on the
 deformable foot's floor clip with the softer contact that moved the kinetics the paper's way
-(`solref=-1e4:-5e2`) and the vertical-force term.
+(`solref=-1e4:-5e2`) and the vertical-force term, then on a softer sole whose contact band
+reaches 3 cm, which loads the paper's 50 contact points a stance.
 
 `mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
 `<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
@@ -47,6 +48,9 @@ FLOOR_CLIP = {"rigid": "env.clip=models/clips/opensim_walk_cycle_floor.npz",
               "flex": "env.clip=models/clips/opensim_walk_cycle_floor_flex.npz"}
 SOFT_FOOT = "env.foot=solref=-1e4:-5e2"
 """The deformable foot's contact 5 times softer than Table I's default (docs/analysis.md)."""
+SOFTER_FOOT = "env.foot=solref=-5e3:-5e2,dof_height=0.03,contact_height=0.03"
+"""Half that stiffness again, the contact band up to 3 cm (89 spheres a foot): the sole conforms
+and loads over 50 of them a stance (docs/analysis.md, "The contact count")."""
 STANCE = "env.weights.stance=150"
 """The optional stance term (docs/environment.md) at the weight that met the plates' stance."""
 GRF = "env.weights.grf=50"
@@ -100,6 +104,10 @@ RECIPES = {
     "stage2": Recipe("flex", (
         Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT, GRF),
               ("total_steps=7864320", "eval_every=10")),
+        # a fine-tune small enough for a CPU: it was run with 128 worlds in MuJoCo C
+        Phase("2-softer", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, GRF),
+              ("total_steps=413696", "eval_every=5", "ppo.worlds=128", "ppo.minibatches=4",
+               "eval_worlds=16")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
     # episode walks after its whole budget (docs/results.md)
