@@ -342,6 +342,7 @@ def test_grf_term_reads_the_floors_force_from_the_centre_of_mass(model_dir):
     `retarget.stance`'s report of it), and the term pays 1 on it, exp(-1) one scale off."""
     import mujoco
 
+    from mjxfoot.analysis.record import normal_forces
     from mjxfoot.envs import rewards
     from mjxfoot.envs.reference import interpolate
     from mjxfoot.rollout.c import c_env, reference_state, view
@@ -352,14 +353,10 @@ def test_grf_term_reads_the_floors_force_from_the_centre_of_mass(model_dir):
     m = env.built.model
     d = mujoco.MjData(m)
     assert 0.66 < float(env.grf_ref.min()) < 0.76 and 1.22 < float(env.grf_ref.max()) < 1.34
-    bw, frame = float(np.sum(m.body_mass)) * env.gravity, np.zeros(6)
+    bw = float(np.sum(m.body_mass)) * env.gravity
 
-    def floor_force():
-        total = 0.0
-        for i in range(d.ncon):
-            mujoco.mj_contactForce(m, d, i, frame)
-            total += (d.contact[i].frame.reshape(3, 3).T @ frame[:3])[2]
-        return abs(total) / bw
+    def floor_force():  # the analysis's vertical GRF: the floor is flat, its normals vertical
+        return float(normal_forces(m, d, d.ncon).sum()) / bw
 
     reference_state(env, m, d, 0.3)
     rng = np.random.default_rng(0)

@@ -88,11 +88,12 @@ def run_episode(env, policy, m, d, t0: float, steps: int, on_substep=None) -> di
     (the gait analysis records there)."""
     reference_state(env, m, d, t0)
     info = {"t0": t0, "step": 0}
-    obs = np.asarray(env.observe(view(m, d, env.pelvis), info))
+    seen = view(m, d, env.pelvis)
+    obs = np.asarray(env.observe(seen, info))
     out = {"ret": 0.0, "length": 0, "sq": np.zeros(len(env.tracked)), "speed": 0.0, "fell": False,
            "causes": ()}
     w = env.config.weights
-    vz = float(view(m, d, env.pelvis).com_vel[2])
+    vz = float(seen.com_vel[2])
     for k in range(steps):
         d.ctrl[:] = excitation(policy(obs), np)
         for _ in range(env.config.substeps):
