@@ -102,7 +102,7 @@ def test_action_map_by_hand():
 def test_shipped_groupings_match_the_models(built):
     from mjxfoot.rl.dynsyn import SHIPPED_DIR
 
-    for variant in ("rigid", "flex"):
+    for variant in ("rigid", "flex", "flex-native"):
         g = Grouping.load(SHIPPED_DIR / f"dynsyn_{variant}.json")
         m = built[variant].model
         assert g.muscle_names == tuple(m.actuator(i).name for i in range(m.nu))
@@ -136,3 +136,17 @@ def test_other_settings_are_cached_and_never_rewrite_the_shipped_grouping(built,
     default = dynsyn.grouping_for(built["rigid"], DynSynConfig(), cache=tmp_path)
     assert default.group_of.tolist() == Grouping.load(shipped).group_of.tolist()
     assert len(list(tmp_path.glob("*.json"))) == 1  # the shipped settings are not cached
+
+
+def test_every_variant_starts_from_its_shipped_grouping(built, tmp_path, monkeypatch):
+    """A from-scratch run or `bench --train` on any variant reads its grouping, never computes
+    it (MuJoCo C's passive rollouts of the native foot take a minute or more)."""
+    from mjxfoot.rl import dynsyn
+
+    def no_compute(*_):
+        raise AssertionError("computed")
+
+    monkeypatch.setattr(dynsyn, "_compute", no_compute)
+    for variant in ("rigid", "flex", "flex-native"):
+        g = dynsyn.grouping_for(built[variant], DynSynConfig(), cache=tmp_path)
+        assert g.variant == variant and g.groups == 20
