@@ -392,3 +392,19 @@ def test_a_stance_weight_on_the_native_foot_is_refused(model_dir):
     cfg = EnvConfig(variant="flex-native", impl="c", weights=RewardWeights(stance=1.0))
     with pytest.raises(ConfigError, match=r"env\.weights\.stance=1\.0.*rigid or flex"):
         ImitationEnv(cfg, model_dir)
+
+
+def test_a_policy_trained_with_the_stance_term_is_evaluated_on_the_native_foot(model_dir):
+    """The shipped stage-2 policy trained with the stance term; evaluating it on flex-native
+    (whose feet the term cannot read) turns the term off there, and only there."""
+    from mjxfoot.paths import MODELS
+    from mjxfoot.policy import NumpyPolicy
+    from mjxfoot.rollout.batched import policy_env
+
+    policy = NumpyPolicy.load(MODELS / "policies" / "stage2_flex.npz")
+    assert policy.meta["config"]["env"]["weights"]["stance"] > 0
+    native = policy_env(policy, "flex-native", model_dir, impl="c")
+    assert native.config.variant == "flex-native" and native.config.weights.stance == 0.0
+    assert native.config.weights.grf == policy.meta["config"]["env"]["weights"]["grf"]
+    own = policy_env(policy, "flex", model_dir, impl="c")
+    assert own.config.weights.stance == policy.meta["config"]["env"]["weights"]["stance"]

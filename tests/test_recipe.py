@@ -75,8 +75,8 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
 
 def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
     """At the paper preset its last phase resolves to stage2_flex's env and PPO settings (the
-    floor clip, the softest sole with the 3 cm contact band, the vertical-force term, 128
-    worlds) and its budgets are that policy's: 7.86 M steps, then 0.41 M."""
+    floor clip, the softest sole with the 3 cm contact band, the stance term, the vertical-force
+    term at 100, 128 worlds) and its budgets are that policy's: 7.86 M steps, then 0.29 M."""
     first, phase = recipe.RECIPES["stage2"].phases
     cfg = resolve("paper", "flex", "ppo", recipe.phase_overrides(phase, "paper", ()))
     shipped = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
@@ -85,7 +85,8 @@ def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
         config_io.from_dict(EnvConfig, shipped["env"], "stage2_flex.config.json"))))
     assert {**env, "impl": None} == {**read_back, "impl": None}
     assert env["foot"] == ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"]
-    assert env["weights"]["grf"] == 50.0 and env["weights"]["stance"] == 0.0
+    assert env["weights"]["grf"] == 100.0 and env["weights"]["stance"] == 150.0
+    assert cfg.total_steps == 290_816
     assert json.loads(json.dumps(config_io.to_dict(cfg)))["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage2_flex.npz")
     assert cfg.total_steps == policy.meta["env_steps"]
@@ -191,3 +192,23 @@ def test_an_unfinished_recipe_folder_names_its_phases_exports(chain, tmp_path):
     _train(run_dir, "--max-iterations", "1")
     with pytest.raises(PolicyFormatError, match="phase"):
         NumpyPolicy.load(run_dir)
+
+
+def test_the_stage2_recipe_on_the_native_foot_leaves_the_stance_term_out(model_dir):
+    """flex-native's feet have no contact geoms for the stance term: its phases run without it
+    (and a run that asks for it is refused before anything is built)."""
+    import dataclasses
+
+    from mjxfoot.rl import loop
+
+    for phase in recipe.RECIPES["stage2"].phases:
+        cfg = resolve("paper", "flex-native", "ppo",
+                      recipe.phase_overrides(phase, "paper", (), "flex-native"))
+        assert cfg.env.variant == "flex-native" and cfg.env.weights.stance == 0.0
+        loop.check_inputs(cfg, model_dir)
+    softer = recipe.RECIPES["stage2"].phases[-1]
+    flex = resolve("paper", "flex", "ppo", recipe.phase_overrides(softer, "paper", (), "flex"))
+    assert flex.env.weights.stance == 150.0
+    native = dataclasses.replace(flex, env=dataclasses.replace(flex.env, variant="flex-native"))
+    with pytest.raises(ConfigError, match=r"env\.weights\.stance=150\.0.*has none"):
+        loop.check_inputs(native, model_dir)

@@ -81,15 +81,16 @@ def test_stage1_walks_the_rigid_feet(stage1, model_dir):
 
 def test_stage2_walks_the_deformable_feet(stage2, model_dir):
     """Stage 2 recipe from that stage 1: on one H100 (7.86 M control steps) on the floor clip
-    with the softer contact and the vertical-force term, then on a CPU (0.41 M) on the softest
-    sole with the 3 cm contact band. MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s at
-    1.26 m/s, 2.78 deg (64 worlds: 2.74 deg, docs/results.md)."""
+    with the softer contact and the vertical-force term, then (0.29 M, one H100) on the softest
+    sole with the 3 cm contact band, the stance term and the vertical-force term at 100.
+    MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.26 m/s, 3.34 deg (64 worlds:
+    3.28 deg, docs/results.md)."""
     assert stage2.meta["init_env_steps"] == 96_608_256  # stage 1's six runs, stage 2's first
-    assert stage2.meta["env_steps"] == 413_696
+    assert stage2.meta["env_steps"] == 290_816
     env = stage2.meta["config"]["env"]
-    assert (env["clip"], env["foot"], env["weights"]["grf"]) == (
+    assert (env["clip"], env["foot"], env["weights"]["stance"], env["weights"]["grf"]) == (
         "models/clips/opensim_walk_cycle_floor_flex.npz",
-        ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"], 50.0)
+        ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"], 150.0, 100.0)
     out = walks_in_mujoco_c(stage2, "flex", model_dir)
     assert out["flex_edges"] == "linear"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 3.6, out
@@ -122,8 +123,8 @@ def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, stance,
 @pytest.mark.skipif(not G2354_PLATES.is_file(), reason=f"no Gait2354 plates at {G2354_PLATES}")
 @pytest.mark.parametrize("rigid_path,flex_path,min_corr,max_impact", [
     # the recommended pair on its own clip (the Gait2354 plates are another trial's): here
-    # correlation 0.95 flex, 0.90 rigid, impact 0.80 / 0.94 BW; 12 episodes of 10 s in
-    # docs/results.md: 0.937 / 0.843, 0.87 / 1.02
+    # correlation 0.96 flex, 0.90 rigid, impact 0.68 / 0.94 BW; 12 episodes of 10 s in
+    # docs/results.md: 0.965 / 0.843, 0.62 / 1.02
     (STAGE1, STAGE2, 0.90, 1.0),
     # the Gait2354 pair, on the trial's own clip: here 0.96 / 0.96, 0.76 / 0.77 BW; 12 episodes:
     # 0.965 / 0.959, 0.76 / 0.75
@@ -132,9 +133,9 @@ def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_cor
                                                   tmp_path, model_dir):
     """Two 6 s episodes of each foot in MuJoCo C against the Gait2354 plates: the deformable
     foot's stance curve follows the plates with no impact spike, the largest force of an
-    episode is at most 1.75 BW on average (here 1.48 and 1.39), and its early heel force stays
-    below rigid's (the paper's contrast; here 435 against 523 N and 316 against 432). Two
-    episodes do not tell the peak forces apart reliably (here 875 against 926 N and 822 against
+    episode is at most 1.75 BW on average (here 1.52 and 1.39), and its early heel force stays
+    below rigid's (the paper's contrast; here 395 against 523 N and 316 against 432). Two
+    episodes do not tell the peak forces apart reliably (here 898 against 926 N and 822 against
     903, within the episodes' spread), so the peak-GRF contrast is left to the 12-episode
     analysis. Trained with the stance and vertical-force
     terms, the rigid foot's curve follows the plates as closely, so it is not the bound."""

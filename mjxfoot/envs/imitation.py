@@ -40,6 +40,7 @@ from mjxfoot.model.physics import physics_for
 from mjxfoot.retarget.clip import load_clip
 
 QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the others' range
+STANCE_VARIANTS = ("rigid", "flex")  # whose feet have the contact geoms the stance term reads
 
 
 @struct.dataclass

@@ -12,7 +12,8 @@ and stage 2 keeps it. Last with the vertical-force term too, which pays the body
 ground force for following the one the clip's centre of mass asks. Stage 2 trains on the
 deformable foot's floor clip with the softer contact that moved the kinetics the paper's way
 (`solref=-1e4:-5e2`) and the vertical-force term, then on a softer sole whose contact band
-reaches 3 cm, which loads the paper's 50 contact points a stance.
+reaches 3 cm, which loads the paper's 50 contact points a stance, with the stance term back on
+and the vertical-force term at twice its weight.
 
 `mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
 `<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
@@ -55,6 +56,9 @@ STANCE = "env.weights.stance=150"
 """The optional stance term (docs/environment.md) at the weight that met the plates' stance."""
 GRF = "env.weights.grf=50"
 """The optional vertical-force term (docs/environment.md): the loading curve the clip asks."""
+GRF_100 = "env.weights.grf=100"
+"""The term at twice that weight, beside the stance term, on the softest sole: its stance met the
+plates' again (docs/analysis.md, "The contact count")."""
 HIP5_ENV = TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5)
 """`3-hip5`'s settings, which every phase after it keeps (stage 2's included)."""
 SMALL_RUN = ("eval_every=10", "ppo.worlds=256", "ppo.minibatches=4", "eval_worlds=16")
@@ -104,9 +108,10 @@ RECIPES = {
     "stage2": Recipe("flex", (
         Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT, GRF),
               ("total_steps=7864320", "eval_every=10")),
-        # a fine-tune small enough for a CPU: it was run with 128 worlds in MuJoCo C
-        Phase("2-softer", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, GRF),
-              ("total_steps=413696", "eval_every=5", "ppo.worlds=128", "ppo.minibatches=4",
+        # a fine-tune small enough for a CPU (128 worlds; the measured run: MuJoCo Warp on one
+        # H100, cut by its time limit at these steps and resumed to them)
+        Phase("2-softer", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, STANCE, GRF_100),
+              ("total_steps=290816", "eval_every=5", "ppo.worlds=128", "ppo.minibatches=4",
                "eval_worlds=16")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
@@ -123,8 +128,17 @@ def get(name: str) -> Recipe:
     return RECIPES[name]
 
 
-def phase_overrides(phase: Phase, preset: str, user: tuple[str, ...]) -> tuple[str, ...]:
-    return phase.overrides + (phase.paper if preset == "paper" else ()) + tuple(user)
+def phase_overrides(phase: Phase, preset: str, user: tuple[str, ...],
+                    variant: str | None = None) -> tuple[str, ...]:
+    """The phase's `--set` entries, then the user's. On a variant whose feet have no contact
+    geoms (flex-native) the phase's stance entry is left out: the term has nothing to read."""
+    from mjxfoot import config_io
+    from mjxfoot.envs.imitation import STANCE_VARIANTS
+
+    own = phase.overrides + (phase.paper if preset == "paper" else ())
+    if variant is not None and variant not in STANCE_VARIANTS:
+        own = tuple(o for o in own if config_io.override_key(o) != "env.weights.stance")
+    return own + tuple(user)
 
 
 def run(name: str, preset: str, run_dir, *, learner: str | None = None, resume: bool = False,
@@ -229,7 +243,8 @@ def _check_start(recipe: Recipe, state: dict, overrides, model_dir) -> None:
 
     for phase in recipe.phases:
         loop.check_inputs(resolve(state["preset"], state["variant"], "ppo",
-                                  phase_overrides(phase, state["preset"], overrides)), model_dir)
+                                  phase_overrides(phase, state["preset"], overrides,
+                                                  state["variant"])), model_dir)
 
 
 def _phase_run(phase: Phase, preset: str, stage: str, folder: Path, previous, overrides,
@@ -252,7 +267,7 @@ def _phase_run(phase: Phase, preset: str, stage: str, folder: Path, previous, ov
                 raise ConfigError(f"--resume: override {o!r} would change {folder}'s run; only "
                                   f"{loop.RESUMABLE_OVERRIDES} may change when resuming")
         return loop.prepare(cfg, folder, resume=True, model_dir=model_dir)
-    cfg = resolve(preset, stage, "ppo", phase_overrides(phase, preset, overrides))
+    cfg = resolve(preset, stage, "ppo", phase_overrides(phase, preset, overrides, stage))
     return loop.prepare(cfg, folder, init_from=previous, model_dir=model_dir)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from mjxfoot import constants as c
 from mjxfoot.envs import wrappers
-from mjxfoot.envs.imitation import ImitationEnv, excitation
+from mjxfoot.envs.imitation import STANCE_VARIANTS, ImitationEnv, excitation
 from mjxfoot.envs.wrappers import _finite
 from mjxfoot.jax_setup import compile_fn
 from mjxfoot.rollout.stats import survival_interval
@@ -155,7 +155,9 @@ def policy_env(policy, variant: str | None, model_dir=None, impl: str | None = N
     10 times slower on a CPU); "trained" keeps the policy's own. The policy does not depend on
     the backend: every backend steps the model as MuJoCo C does (docs/model.md). `flex_edges`
     (None: the policy's own) builds the flex foot's edges another way (`env.flex_edges`);
-    `foot` entries are added to the policy's `env.foot` (a later entry of a field wins)."""
+    `foot` entries are added to the policy's `env.foot` (a later entry of a field wins). On a
+    swapped-in variant whose feet have no contact geoms (flex-native) the stance term is off:
+    it shapes training and cannot be read there, and the walk does not depend on it."""
     import dataclasses
 
     from mjxfoot import config_io
@@ -163,8 +165,11 @@ def policy_env(policy, variant: str | None, model_dir=None, impl: str | None = N
     from mjxfoot.model.backend import check_impl, default_impl, warp_installed
 
     env_cfg = config_io.from_dict(EnvConfig, policy.meta["config"]["env"], "policy meta")
-    if variant:
+    if variant and variant != env_cfg.variant:
         env_cfg = dataclasses.replace(env_cfg, variant=variant)
+        if variant not in STANCE_VARIANTS and env_cfg.weights.stance:
+            env_cfg = dataclasses.replace(
+                env_cfg, weights=dataclasses.replace(env_cfg.weights, stance=0.0))
     if flex_edges:
         env_cfg = dataclasses.replace(env_cfg, flex_edges=flex_edges)
     if foot:
