@@ -43,6 +43,14 @@ QACC_SCALE = 0.01  # joint accelerations reach 1e2-1e3 rad/s^2; scaled into the 
 STANCE_VARIANTS = ("rigid", "flex")  # whose feet have the contact geoms the stance term reads
 
 
+def stance_refusal(cfg: EnvConfig) -> ConfigError:
+    """The error of a stance weight on feet without contact geoms: `rl.loop.check_inputs` raises
+    it by variant before anything is built, the env by the built model's geoms."""
+    return ConfigError(f"env.weights.stance={cfg.weights.stance}: the stance term reads the "
+                       f"feet's contact geoms, and {cfg.variant} has none on one foot: set it to "
+                       "0 or train with it on rigid or flex")
+
+
 @struct.dataclass
 class SimView:
     """What the observation, reward and fall tests read of a simulation state, filled the same
@@ -209,9 +217,7 @@ class ImitationEnv:
         geoms = foot_floor_geoms(m)
         if not all(geoms) or len(geoms[0]) != len(geoms[1]):
             if self.config.weights.stance:
-                raise ConfigError(f"env.weights.stance={self.config.weights.stance}: the stance "
-                                  f"term reads the feet's contact geoms, and {self.config.variant}"
-                                  " has none on one foot: train with it on rigid or flex")
+                raise stance_refusal(self.config)
             return None
         down = foot_heights(self.ref, m, self.built.skeletal_qpos) < self.config.stance_height
         g = np.asarray(geoms)

@@ -117,7 +117,7 @@ walking targets' speed band."""
 def check_inputs(cfg: TrainConfig, model_dir=None) -> None:
     """What a run reads that the model build would only reach late: the model, the clip and the
     foot's entries, checked before any folder is made or anything compiles."""
-    from mjxfoot.envs.imitation import STANCE_VARIANTS, flex_params, foot_params
+    from mjxfoot.envs.imitation import STANCE_VARIANTS, flex_params, foot_params, stance_refusal
     from mjxfoot.model.musculoskeletal import find_model_dir
     from mjxfoot.retarget.clip import load_clip
 
@@ -130,9 +130,7 @@ def check_inputs(cfg: TrainConfig, model_dir=None) -> None:
     foot_params(cfg.env)
     flex_params(cfg.env)
     if cfg.env.weights.stance and cfg.env.variant not in STANCE_VARIANTS:
-        raise ConfigError(f"env.weights.stance={cfg.env.weights.stance}: the stance term reads "
-                          f"the feet's contact geoms, and {cfg.env.variant} has none: set it to "
-                          "0 or train rigid or flex")
+        raise stance_refusal(cfg.env)
 
 
 def prepare(cfg: TrainConfig, run_dir, resume: bool = False, init_from=None,

@@ -108,8 +108,9 @@ RECIPES = {
     "stage2": Recipe("flex", (
         Phase("1-floor-soft", HIP5_ENV + (FLOOR_CLIP["flex"], SOFT_FOOT, GRF),
               ("total_steps=7864320", "eval_every=10")),
-        # a fine-tune small enough for a CPU (128 worlds; the measured run: MuJoCo Warp on one
-        # H100, cut by its time limit at these steps and resumed to them)
+        # a fine-tune small enough for a CPU (128 worlds); the measured run: MuJoCo Warp on one
+        # H100, stopped by --max-minutes at these steps (its learning rate is adaptive, not
+        # scheduled over total_steps, so this budget reproduces it)
         Phase("2-softer", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, STANCE, GRF_100),
               ("total_steps=290816", "eval_every=5", "ppo.worlds=128", "ppo.minibatches=4",
                "eval_worlds=16")),
