@@ -18,6 +18,8 @@ STAGE2 = "models/policies/stage2_flex.npz"
 G2354_RIGID = "models/policies/gait2354_rigid.npz"
 G2354_FLEX = "models/policies/gait2354_flex.npz"
 G2354_PLATES = SHARED_DATA / "opensim_gait2354/subject01_walk1_grf.mot"
+# the flex foot of stage 2's last phase: the softest contact, the contact band up to 3 cm
+SOFTEST_SOLE = ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"]
 # r_q's weights the pair was trained with: the MTP joints out, hip flexion 5, knee and ankle 3
 HIP_WEIGHTED_5 = ["mtp_angle=0", "hip_flexion=5", "knee_angle=3", "ankle_angle=3"]
 
@@ -90,7 +92,7 @@ def test_stage2_walks_the_deformable_feet(stage2, model_dir):
     env = stage2.meta["config"]["env"]
     assert (env["clip"], env["foot"], env["weights"]["stance"], env["weights"]["grf"]) == (
         "models/clips/opensim_walk_cycle_floor_flex.npz",
-        ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"], 150.0, 100.0)
+        SOFTEST_SOLE, 150.0, 100.0)
     out = walks_in_mujoco_c(stage2, "flex", model_dir)
     assert out["flex_edges"] == "linear"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 3.6, out
@@ -104,18 +106,19 @@ def test_stage2_walks_the_foot_built_with_spatial_edges(stage2, model_dir):
     assert out["eval/target_rmse_deg"] < 3.6, out
 
 
-@pytest.mark.parametrize("path,variant,clip,foot,stance", [
-    (G2354_RIGID, "rigid", "models/clips/gait2354_cycle_floor.npz", [], 150.0),
-    (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", ["solref=-1e4:-5e2"],
-     0.0)])
-def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, stance, model_dir):
+@pytest.mark.parametrize("path,variant,clip,foot,weights", [
+    (G2354_RIGID, "rigid", "models/clips/gait2354_cycle_floor.npz", [],
+     {"stance": 150.0, "grf": 50.0, "landing": 0.0}),
+    (G2354_FLEX, "flex", "models/clips/gait2354_cycle_floor_flex.npz", SOFTEST_SOLE,
+     {"stance": 150.0, "grf": 100.0, "landing": 100.0})])
+def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, weights, model_dir):
     """The Gait2354 pair (docs/results.md): each tracks its floor clip at the trial's 1.02 m/s,
-    the flex policy on the softer contact it was trained on; both last trained with the
-    vertical-force term, the rigid one with the stance term too (as stage 1's last phase)."""
+    the flex policy on the softest sole it was last trained on; both last trained with the
+    stance and vertical-force terms, the flex one with the landing term too."""
     policy = NumpyPolicy.load(CHECKOUT / path)
     env = policy.meta["config"]["env"]
-    assert (env["clip"], env["foot"], env["target_speed"], env["weights"]["stance"],
-            env["weights"]["grf"]) == (clip, foot, 1.02, stance, 50.0)
+    assert (env["clip"], env["foot"], env["target_speed"]) == (clip, foot, 1.02)
+    assert {k: env["weights"][k] for k in weights} == weights
     out = walks_in_mujoco_c(policy, variant, model_dir, speed=1.02)
     assert out["eval/target_rmse_deg"] < 5.0, out
 
@@ -126,16 +129,16 @@ def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, stance,
     # correlation 0.96 flex, 0.90 rigid, impact 0.68 / 0.94 BW; 12 episodes of 10 s in
     # docs/results.md: 0.965 / 0.843, 0.62 / 1.02
     (STAGE1, STAGE2, 0.90, 1.0),
-    # the Gait2354 pair, on the trial's own clip: here 0.96 / 0.96, 0.76 / 0.77 BW; 12 episodes:
-    # 0.965 / 0.959, 0.76 / 0.75
+    # the Gait2354 pair, on the trial's own clip: here 0.98 / 0.96, 0.59 / 0.77 BW; 12 episodes:
+    # 0.980 / 0.959, 0.61 / 0.75
     (G2354_RIGID, G2354_FLEX, 0.90, 1.0)], ids=["recommended", "gait2354"])
 def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_corr, max_impact,
                                                   tmp_path, model_dir):
     """Two 6 s episodes of each foot in MuJoCo C against the Gait2354 plates: the deformable
     foot's stance curve follows the plates with no impact spike, the largest force of an
-    episode is at most 1.75 BW on average (here 1.52 and 1.39), and its early heel force stays
-    below rigid's (the paper's contrast; here 395 against 523 N and 316 against 432). Two
-    episodes do not tell the peak forces apart reliably (here 898 against 926 N and 822 against
+    episode is at most 1.75 BW on average (here 1.52 and 1.35), and its early heel force stays
+    below rigid's (the paper's contrast; here 395 against 523 N and 311 against 432). Two
+    episodes do not tell the peak forces apart reliably (here 898 against 926 N and 798 against
     903, within the episodes' spread), so the peak-GRF contrast is left to the 12-episode
     analysis. Trained with the stance and vertical-force
     terms, the rigid foot's curve follows the plates as closely, so it is not the bound."""
