@@ -298,6 +298,9 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert abs(saved["rigid"]["com_height_offset_cm"]["mean"]) < 3.0
     assert "| centre of mass, rise and fall per cycle (cm) |" in text
     assert 1.0 < saved["rigid"]["forward_speed_mps"]["mean"] < 1.5
+    for v in ("rigid", "flex"):  # the clip's centre of mass swings about 7 % about its speed
+        assert 0.05 < saved[v]["forward_speed_cv_ref"]["mean"] < 0.09, v
+    assert "| the reference's centre of mass, over the same samples |" in text
     assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
         "rigid"]
     assert -1.0 < saved["human"]["flex"]["stance_correlation"] <= 1.0

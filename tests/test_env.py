@@ -333,6 +333,37 @@ def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
             assert float(terms["com_height"]) == pytest.approx(want, rel=0.01, abs=2e-3)
 
 
+def test_reference_forward_speed_is_its_centre_of_mass_velocity(model_dir):
+    """`reference.com_forward_speeds`, the analysis's reference speed swing: central
+    differences of the posed frames' centre of mass round the loop average exactly one loop's
+    advance a period, and match the centre of mass's velocity from the clip's own joint
+    velocities (J_com qdot, `mj_subtreeVel`) within 1 mm/s at every frame. The OpenSim walk's
+    centre of mass swings 6-8 % about its mean speed (measured 7.2 %)."""
+    import mujoco
+
+    from mjxfoot import constants as c
+    from mjxfoot.envs.reference import com_forward_speeds
+    from mjxfoot.rollout.c import c_env
+
+    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
+    env = c_env(cfg, model_dir)
+    m, d, built = env.built.model, mujoco.MjData(env.built.model), env.built
+    v = com_forward_speeds(env.ref, m, built.skeletal_qpos, env.pelvis)
+    f = env.skeletal_names.index(c.FORWARD_JOINT)
+    assert v.mean() == pytest.approx(float(env.ref.advance[f]) / env.ref.period, rel=1e-6)
+    from_qvel = []
+    for q, qd in zip(np.asarray(env.ref.qpos, float), np.asarray(env.ref.qvel, float),
+                     strict=True):
+        mujoco.mj_resetDataKeyframe(m, d, m.key(c.INIT_KEY).id)
+        d.qpos[built.skeletal_qpos], d.qvel[:] = q, 0.0
+        d.qvel[built.skeletal_qvel] = qd
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        from_qvel.append(d.subtree_linvel[env.pelvis, 0])
+    np.testing.assert_allclose(v, from_qvel, atol=1e-3)
+    assert 0.06 < v.std() / v.mean() < 0.08
+
+
 def test_grf_term_reads_the_floors_force_from_the_centre_of_mass(model_dir):
     """The optional vertical-force term: the body's vertical momentum changes by gravity and the
     floor alone, so the force it reads over a control step of the deformable foot is MuJoCo's

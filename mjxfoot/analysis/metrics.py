@@ -16,7 +16,7 @@ from mjxfoot.analysis import events as ev
 from mjxfoot.analysis import loading, signals, stability, tracking
 from mjxfoot.analysis.contact import ENGAGED_N, REGION_EDGES, ContactElements
 from mjxfoot.analysis.record import Episode
-from mjxfoot.envs.reference import interpolate, lookup_many
+from mjxfoot.envs.reference import com_forward_speeds, interpolate, lookup_many
 from mjxfoot.rollout.stats import mean_se
 
 G = 9.81
@@ -74,8 +74,9 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
     cur = {k: [] for k in ("grf", "heel", "midfoot", "forefoot", "engaged", "elements",
                            "strain", "kinetic", "potential", "speed", "q", "q_ref", "margin",
                            "com_z", "com_z_ref")}
-    per_ep = {k: [] for k in ("peak_grf", "speed", "speed_cv", "acc", "acc_cv", "engaged",
-                              "margin", "inside", "rmse")}
+    per_ep = {k: [] for k in ("peak_grf", "speed", "speed_cv", "speed_cv_ref", "acc", "acc_cv",
+                              "engaged", "margin", "inside", "rmse")}
+    speed_ref = com_forward_speeds(env.ref, env.built.model, env.built.skeletal_qpos, env.pelvis)
     durations, stance, toe_off_pct, loads, distinct = [], [], [], [], []
     for e, sides in zip(episodes, cyc, strict=True):
         com_acc = signals.derivative(e["com_vel"], e.dt)
@@ -86,6 +87,8 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
         per_ep["peak_grf"].append(float(e["grf"].max()) if e.length else np.nan)
         per_ep["speed"].append(float(np.mean(e["com_vel"][:, 0])))
         per_ep["speed_cv"].append(signals.coefficient_of_variation(e["com_vel"][:, 0]))
+        per_ep["speed_cv_ref"].append(signals.coefficient_of_variation(
+            np.asarray(interpolate(env.ref, speed_ref, e.t0 + e["t"]))))
         per_ep["acc"].append(float(np.mean(acc)))
         per_ep["acc_cv"].append(signals.coefficient_of_variation(acc))
         stance_any = sides[0]["events"].stance | sides[1]["events"].stance
@@ -152,6 +155,8 @@ def _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mas
          "peak_grf_bw": _stat(np.array(per_ep["peak_grf"]) / bw, "episodes"),
          "forward_speed_mps": _stat(per_ep["speed"], "episodes"),
          "forward_speed_cv": _stat(per_ep["speed_cv"], "episodes"),
+         # the clip's own within-stride speed swing sets most of a policy's
+         "forward_speed_cv_ref": _stat(per_ep["speed_cv_ref"], "episodes"),
          "acceleration_mps2": _stat(per_ep["acc"], "episodes"),
          "acceleration_cv": _stat(per_ep["acc_cv"], "episodes"),
          "contact_points_engaged": _stat(per_ep["engaged"], "episodes"),

@@ -34,6 +34,8 @@ ROWS = [
     ("mean forward velocity (m/s)", "forward_speed_mps", "{:.2f}"),
     ("mean acceleration magnitude (m/s^2)", "acceleration_mps2", "{:.2f}"),
     ("CV of forward velocity", "forward_speed_cv", "{:.3f}"),
+    ("the reference's centre of mass, over the same samples", "forward_speed_cv_ref",
+     "{:.3f}"),
     ("CV of acceleration", "acceleration_cv", "{:.3f}"),
     ("kinetic energy over the cycle (J)", "kinetic_energy_J", "{:.1f}"),
     ("potential energy range per cycle (J)", "potential_energy_range_J", "{:.1f}"),

@@ -117,6 +117,19 @@ def com_heights(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray
                      for data in posed_frames(ref, model, skeletal_qpos)])
 
 
+def com_forward_speeds(ref: Reference, model: mujoco.MjModel, skeletal_qpos: np.ndarray,
+                       body: int) -> np.ndarray:
+    """[T]: each reference frame's forward (world x) speed of `body`'s subtree centre of mass
+    (the pelvis: the whole body), m/s: central differences round the loop, the next loop one
+    advance further on (the advance's one nonzero entry is the forward joint's)."""
+    x = np.array([data.subtree_com[body, 0]
+                  for data in posed_frames(ref, model, skeletal_qpos)])
+    advance = float(np.asarray(ref.advance).sum())
+    after = np.append(x[1:], x[0] + advance)
+    before = np.insert(x[:-1], 0, x[-1] - advance)
+    return (after - before) / (2 * ref.dt)
+
+
 def implied_forces(ref: Reference, com_z: np.ndarray, gravity: float,
                    cutoff_hz: float = 6.0) -> np.ndarray:
     """[T] the total vertical ground force (body weights) the reference's centre of mass asks of
