@@ -76,8 +76,9 @@ def test_the_stage1_recipe_is_the_shipped_policys_config():
 def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
     """At the paper preset its last phase resolves to stage2_flex's env and PPO settings (the
     floor clip, the softest sole with the 3 cm contact band, the stance term, the vertical-force
-    term at 100, 128 worlds) and its budgets are that policy's: 7.86 M steps, then 0.29 M."""
-    first, phase = recipe.RECIPES["stage2"].phases
+    term at 100, the landing term, the sharper forward-velocity term, 4,096 worlds) and its
+    budgets are that policy's: 7.86 M steps, 0.29 M on 128 worlds, then 4.72 M."""
+    first, softer, phase = recipe.RECIPES["stage2"].phases
     cfg = resolve("paper", "flex", "ppo", recipe.phase_overrides(phase, "paper", ()))
     shipped = json.loads((CHECKOUT / "models/policies/stage2_flex.config.json").read_text())
     env = json.loads(json.dumps(config_io.to_dict(cfg)))["env"]
@@ -86,13 +87,19 @@ def test_the_stage2_recipe_is_the_shipped_flex_policys_config():
     assert {**env, "impl": None} == {**read_back, "impl": None}
     assert env["foot"] == ["solref=-5e3:-5e2", "dof_height=0.03", "contact_height=0.03"]
     assert env["weights"]["grf"] == 100.0 and env["weights"]["stance"] == 150.0
-    assert cfg.total_steps == 290_816
+    assert env["weights"]["landing"] == 100.0 and env["weights"]["forward_vel"] == 20.0
+    assert env["forward_vel_scale"] == 25.0
+    assert cfg.total_steps == 4_718_592 and cfg.ppo.worlds == 4096
     assert json.loads(json.dumps(config_io.to_dict(cfg)))["ppo"] == shipped["ppo"]
     policy = NumpyPolicy.load(CHECKOUT / "models/policies/stage2_flex.npz")
     assert cfg.total_steps == policy.meta["env_steps"]
-    before = resolve("paper", "flex", "ppo", recipe.phase_overrides(first, "paper", ()))
-    assert before.env.foot == ("solref=-1e4:-5e2",) and before.total_steps == 7_864_320
-    assert policy.meta["init_env_steps"] == 88_743_936 + before.total_steps  # stage 1's, then 1
+    before = [resolve("paper", "flex", "ppo", recipe.phase_overrides(p, "paper", ()))
+              for p in (first, softer)]
+    assert before[0].env.foot == ("solref=-1e4:-5e2",) and before[0].total_steps == 7_864_320
+    assert list(before[1].env.foot) == env["foot"] and before[1].ppo.worlds == 128
+    assert before[1].env.weights.landing == 0.0 and before[1].env.forward_vel_scale == 4.0
+    # stage 1's budget, then the first two phases'
+    assert policy.meta["init_env_steps"] == 88_743_936 + sum(c.total_steps for c in before)
 
 
 def test_a_cut_recipe_resumes_where_it_stopped(chain):

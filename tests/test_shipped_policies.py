@@ -84,15 +84,18 @@ def test_stage1_walks_the_rigid_feet(stage1, model_dir):
 def test_stage2_walks_the_deformable_feet(stage2, model_dir):
     """Stage 2 recipe from that stage 1: on one H100 (7.86 M control steps) on the floor clip
     with the softer contact and the vertical-force term, then (0.29 M, one H100) on the softest
-    sole with the 3 cm contact band, the stance term and the vertical-force term at 100.
-    MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.26 m/s, 3.34 deg (64 worlds:
-    3.28 deg, docs/results.md)."""
-    assert stage2.meta["init_env_steps"] == 96_608_256  # stage 1's six runs, stage 2's first
-    assert stage2.meta["env_steps"] == 290_816
+    sole with the 3 cm contact band, the stance term and the vertical-force term at 100, then
+    (4.72 M, one H200) with the landing term and the sharper forward-velocity term beside them.
+    MuJoCo C 4.2, 4 worlds, seed 0: 4 of 4 walk 10 s at 1.26 m/s, 3.28 deg (64 worlds:
+    3.21 deg, docs/results.md)."""
+    assert stage2.meta["init_env_steps"] == 96_899_072  # stage 1's six runs, stage 2's first two
+    assert stage2.meta["env_steps"] == 4_718_592
     env = stage2.meta["config"]["env"]
     assert (env["clip"], env["foot"], env["weights"]["stance"], env["weights"]["grf"]) == (
         "models/clips/opensim_walk_cycle_floor_flex.npz",
         SOFTEST_SOLE, 150.0, 100.0)
+    assert (env["weights"]["landing"], env["weights"]["forward_vel"],
+            env["forward_vel_scale"]) == (100.0, 20.0, 25.0)
     out = walks_in_mujoco_c(stage2, "flex", model_dir)
     assert out["flex_edges"] == "linear"  # the foot it trained on
     assert out["eval/target_rmse_deg"] < 3.6, out

@@ -13,7 +13,8 @@ ground force for following the one the clip's centre of mass asks. Stage 2 train
 deformable foot's floor clip with the softer contact that moved the kinetics the paper's way
 (`solref=-1e4:-5e2`) and the vertical-force term, then on a softer sole whose contact band
 reaches 3 cm, which loads the paper's 50 contact points a stance, with the stance term back on
-and the vertical-force term at twice its weight.
+and the vertical-force term at twice its weight, last with the landing term and a sharper
+forward-velocity term beside them.
 
 `mjxfoot train --recipe stage1` runs that chain into one folder: a phase's run in
 `<run-dir>/<phase>`, the last phase's export copied to `<run-dir>/policy.npz`, and `recipe.json`
@@ -59,6 +60,13 @@ GRF = "env.weights.grf=50"
 GRF_100 = "env.weights.grf=100"
 """The term at twice that weight, beside the stance term, on the softest sole: its stance met the
 plates' again (docs/analysis.md, "The contact count")."""
+LANDING = "env.weights.landing=100"
+"""The optional landing term (docs/environment.md) at the weight that took the Gait2354 flex
+policy's heel strike away."""
+STEADY_SPEED = ("env.forward_vel_scale=25", "env.weights.forward_vel=20")
+"""r_vel 6 times sharper (k_f 25 against 4: 0.2 m/s its scale) at 4 times the paper's weight:
+at k_f = 4 a 0.1 m/s swing within the stride costs 4 % of the term's 5, so it barely pays for
+a steady pace (docs/analysis.md, "The velocity CV")."""
 HIP5_ENV = TRACKING_ENV + ("ppo.critic_warmup_iterations=3", HIP_WEIGHTED_5)
 """`3-hip5`'s settings, which every phase after it keeps (stage 2's included)."""
 SMALL_RUN = ("eval_every=10", "ppo.worlds=256", "ppo.minibatches=4", "eval_worlds=16")
@@ -114,6 +122,11 @@ RECIPES = {
         Phase("2-softer", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, STANCE, GRF_100),
               ("total_steps=290816", "eval_every=5", "ppo.worlds=128", "ppo.minibatches=4",
                "eval_worlds=16")),
+        # the landing term and a steadier pace on the same sole: the velocity CV falls to
+        # rigid's, and the valley and the push-off peak move a little the plates' way. The
+        # measured run: MuJoCo Warp on one H200, stopped by --max-minutes at these steps
+        Phase("3-steady", HIP5_ENV + (FLOOR_CLIP["flex"], SOFTER_FOOT, STANCE, GRF_100, LANDING)
+              + STEADY_SPEED, ("total_steps=4718592", "eval_every=10", "eval_worlds=64")),
     ), needs_init=True),
     # stage 1's from-scratch run on the deformable feet at stage 2's budget, the control: no
     # episode walks after its whole budget (docs/results.md)
