@@ -129,8 +129,8 @@ def test_the_gait2354_pair_walks_its_own_clip(path, variant, clip, foot, weights
 @pytest.mark.skipif(not G2354_PLATES.is_file(), reason=f"no Gait2354 plates at {G2354_PLATES}")
 @pytest.mark.parametrize("rigid_path,flex_path,min_corr,max_impact", [
     # the recommended pair on its own clip (the Gait2354 plates are another trial's): here
-    # correlation 0.96 flex, 0.90 rigid, impact 0.68 / 0.94 BW; 12 episodes of 10 s in
-    # docs/results.md: 0.965 / 0.843, 0.62 / 1.02
+    # correlation 0.96 flex, 0.89 rigid, impact 0.63 / 0.94 BW; 12 episodes of 10 s in
+    # docs/results.md: 0.968 / 0.843, 0.59 / 1.02
     (STAGE1, STAGE2, 0.90, 1.0),
     # the Gait2354 pair, on the trial's own clip: here 0.98 / 0.96, 0.59 / 0.77 BW; 12 episodes:
     # 0.980 / 0.959, 0.61 / 0.75
@@ -139,9 +139,9 @@ def test_each_pair_loads_the_ground_as_documented(rigid_path, flex_path, min_cor
                                                   tmp_path, model_dir):
     """Two 6 s episodes of each foot in MuJoCo C against the Gait2354 plates: the deformable
     foot's stance curve follows the plates with no impact spike, the largest force of an
-    episode is at most 1.75 BW on average (here 1.52 and 1.35), and its early heel force stays
-    below rigid's (the paper's contrast; here 395 against 523 N and 311 against 432). Two
-    episodes do not tell the peak forces apart reliably (here 898 against 926 N and 798 against
+    episode is at most 1.75 BW on average (here 1.47 and 1.35), and its early heel force stays
+    below rigid's (the paper's contrast; here 392 against 523 N and 311 against 432). Two
+    episodes do not tell the peak forces apart reliably (here 870 against 926 N and 798 against
     903, within the episodes' spread), so the peak-GRF contrast is left to the 12-episode
     analysis. Trained with the stance and vertical-force
     terms, the rigid foot's curve follows the plates as closely, so it is not the bound."""
