@@ -23,6 +23,16 @@ def env(model_dir):
 
 
 @pytest.fixture(scope="module")
+def floor_env(model_dir):
+    """The rigid feet on the OpenSim walk's floor clip in MuJoCo C (one model build, read by the
+    tests of the reference's feet and centre of mass)."""
+    from mjxfoot.rollout.c import c_env
+
+    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
+    return c_env(cfg, model_dir)
+
+
+@pytest.fixture(scope="module")
 def fns(env):
     """The batched reset and step only: every test here runs on them, as training does (a
     one-world reset and step beside them would be two more programs, about 80 s of compiling
@@ -271,7 +281,7 @@ def test_landing_term_reads_how_fast_the_feet_come_down(model_dir):
     assert float(rewards.landing(v_z, height + 1.0, h0)) > -1e-30  # a metre up
 
 
-def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(model_dir):
+def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(floor_env):
     """The optional stance term: each foot's lowest contact point, read from the env's view,
     is the reference's own foot height (`reference.foot_heights`); the floor clip's feet are
     down in about two thirds of its frames; posed as the reference, the term scores near its
@@ -280,10 +290,9 @@ def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(model_dir
 
     from mjxfoot.envs import rewards
     from mjxfoot.envs.reference import foot_heights
-    from mjxfoot.rollout.c import c_env, view
+    from mjxfoot.rollout.c import view
 
-    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
-    env = c_env(cfg, model_dir)
+    env, cfg = floor_env, floor_env.config
     m = env.built.model
     heights = foot_heights(env.ref, m, env.built.skeletal_qpos)
     down = np.asarray(env._stance[0])
@@ -304,7 +313,7 @@ def test_stance_term_reads_whether_each_foot_is_down_when_the_clips_is(model_dir
     assert float(one_up) == pytest.approx(-0.5)
 
 
-def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
+def test_com_height_term_follows_the_references_centre_of_mass(floor_env):
     """The optional centre-of-mass height term: posed as the reference at any time, between
     frames included, the body's COM is the reference's (`reference.com_heights`) and the term
     pays its whole 1; the body 2 cm low pays exp(-4) at the 1 cm scale. The floor clip's COM
@@ -313,10 +322,9 @@ def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
 
     from mjxfoot import constants as c
     from mjxfoot.envs.reference import lookup
-    from mjxfoot.rollout.c import c_env, view
+    from mjxfoot.rollout.c import view
 
-    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
-    env = c_env(cfg, model_dir)
+    env = floor_env
     m, d = env.built.model, mujoco.MjData(env.built.model)
     z_ref = np.asarray(env.com_height_ref)
     assert 0.03 < np.ptp(z_ref) < 0.05
@@ -333,7 +341,7 @@ def test_com_height_term_follows_the_references_centre_of_mass(model_dir):
             assert float(terms["com_height"]) == pytest.approx(want, rel=0.01, abs=2e-3)
 
 
-def test_reference_forward_speed_is_its_centre_of_mass_velocity(model_dir):
+def test_reference_forward_speed_is_its_centre_of_mass_velocity(floor_env):
     """`reference.com_forward_speeds`, the analysis's reference speed swing: central
     differences of the posed frames' centre of mass round the loop average exactly one loop's
     advance a period, and match the centre of mass's velocity from the clip's own joint
@@ -343,10 +351,8 @@ def test_reference_forward_speed_is_its_centre_of_mass_velocity(model_dir):
 
     from mjxfoot import constants as c
     from mjxfoot.envs.reference import com_forward_speeds
-    from mjxfoot.rollout.c import c_env
 
-    cfg = dataclasses.replace(EnvConfig.tiny(), clip="models/clips/opensim_walk_cycle_floor.npz")
-    env = c_env(cfg, model_dir)
+    env = floor_env
     m, d, built = env.built.model, mujoco.MjData(env.built.model), env.built
     v = com_forward_speeds(env.ref, m, built.skeletal_qpos, env.pelvis)
     f = env.skeletal_names.index(c.FORWARD_JOINT)
