@@ -271,8 +271,8 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert "Policy: rigid: `reference`, flex: `reference`;" in text
     assert "Against human force plates" in text
     for name in ("grf_heatmap_rigid.png", "contact_map_flex.png", "strain_flex.png",
-                 "joints.png", "tracking.png", "kinetic.png", "zmp_margin.png", "human_grf.png",
-                 "stance_grf.png"):
+                 "joints.png", "tracking.png", "kinetic.png", "speed.png", "zmp_margin.png",
+                 "human_grf.png", "stance_grf.png"):
         assert (out / name).stat().st_size > 10_000, name
         assert f"]({name})" in text
     saved = json.loads((out / "metrics.json").read_text())
@@ -300,7 +300,19 @@ def test_report_builds_from_a_short_rollout(reference_report):
     assert 1.0 < saved["rigid"]["forward_speed_mps"]["mean"] < 1.5
     for v in ("rigid", "flex"):  # the clip's centre of mass swings about 7 % about its speed
         assert 0.05 < saved[v]["forward_speed_cv_ref"]["mean"] < 0.09, v
+        # the same over each gait cycle, the curve speed.png draws dashed: the clip's speed
+        # (1.25 m/s a loop) as its centre of mass swings, sampled where the rollout's is
+        curves = np.load(out / f"curves_{v}.npz")
+        assert curves["speed_ref"].shape == curves["speed"].shape
+        assert 1.15 < curves["speed_ref"].mean() < 1.35, curves["speed_ref"].mean()
+        assert 0.03 < np.mean(curves["speed_ref"].std(axis=1) / curves["speed_ref"].mean(
+            axis=1)) < 0.12
     assert "| the reference's centre of mass, over the same samples |" in text
+    for v in ("rigid", "flex"):  # the body's speed against the clip's, cycle by cycle
+        corr, rms = (saved[v][k]["mean"] for k in ("forward_speed_corr_ref",
+                                                    "forward_speed_rms_ref_mps"))
+        assert -1.0 <= corr <= 1.0 and 0.0 < rms < 0.5, (v, corr, rms)
+    assert "| the same, RMS difference about each cycle's mean (m/s) |" in text
     assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
         "rigid"]
     assert -1.0 < saved["human"]["flex"]["stance_correlation"] <= 1.0

@@ -127,7 +127,8 @@ def _figures(out: Path, all_curves: dict, elements_by: dict) -> dict:
         ("kinetic", "energy (J)", "kinetic energy"), ("potential", "energy (J)",
                                                       "potential energy"),
         ("speed", "m/s", "forward velocity of the centre of mass")]:
-        figs[title] = plots.overlay(all_curves, key, ylabel, title, out / f"{key}.png")
+        figs[title] = plots.overlay(all_curves, key, ylabel, title, out / f"{key}.png",
+                                    ref_key="speed_ref" if key == "speed" else None)
     figs["ZMP margin"] = plots.zmp_trace(all_curves, out / "zmp_margin.png")
     figs["joint angles vs reference"] = plots.joints(all_curves, out / "joints.png")
     if any("tracking_q" in curves for curves in all_curves.values()):

@@ -72,8 +72,8 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
     joints = [env.skeletal_names.index(f"{j}_r") for j in c.GAIT_JOINTS]
     side_of = elements.side
     cur = {k: [] for k in ("grf", "heel", "midfoot", "forefoot", "engaged", "elements",
-                           "strain", "kinetic", "potential", "speed", "q", "q_ref", "margin",
-                           "com_z", "com_z_ref")}
+                           "strain", "kinetic", "potential", "speed", "speed_ref", "q", "q_ref",
+                           "margin", "com_z", "com_z_ref")}
     per_ep = {k: [] for k in ("peak_grf", "speed", "speed_cv", "speed_cv_ref", "acc", "acc_cv",
                               "engaged", "margin", "inside", "rmse")}
     speed_ref = com_forward_speeds(env.ref, env.built.model, env.built.skeletal_qpos, env.pelvis)
@@ -87,8 +87,8 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
         per_ep["peak_grf"].append(float(e["grf"].max()) if e.length else np.nan)
         per_ep["speed"].append(float(np.mean(e["com_vel"][:, 0])))
         per_ep["speed_cv"].append(signals.coefficient_of_variation(e["com_vel"][:, 0]))
-        per_ep["speed_cv_ref"].append(signals.coefficient_of_variation(
-            np.asarray(interpolate(env.ref, speed_ref, e.t0 + e["t"]))))
+        v_ref = np.asarray(interpolate(env.ref, speed_ref, e.t0 + e["t"]))
+        per_ep["speed_cv_ref"].append(signals.coefficient_of_variation(v_ref))
         per_ep["acc"].append(float(np.mean(acc)))
         per_ep["acc_cv"].append(signals.coefficient_of_variation(acc))
         stance_any = sides[0]["events"].stance | sides[1]["events"].stance
@@ -125,6 +125,7 @@ def analyze_episodes(env, episodes: list[Episode], elements: ContactElements) ->
                     cur["kinetic"].append(norm(e["energy"][:, 1]))
                     cur["potential"].append(norm(e["energy"][:, 0]))
                     cur["speed"].append(norm(e["com_vel"][:, 0]))
+                    cur["speed_ref"].append(norm(v_ref))
                     cur["com_z"].append(norm(com_z))
                     cur["com_z_ref"].append(norm(com_z_ref))
                     cur["q"].append(np.rad2deg(norm(e["q"][:, joints])))
@@ -175,6 +176,15 @@ def _summarize(per_ep, curves, durations, stance, toe_off_pct, episodes, bw, mas
         m["com_height_range_ref_cm"] = _stat(100 * np.ptp(curves["com_z_ref"], axis=1), "cycles")
         m["com_height_offset_cm"] = _stat(
             100 * (curves["com_z"] - curves["com_z_ref"]).mean(axis=1), "cycles")
+        # how closely the body's speed follows the clip's within the stride (about each
+        # cycle's mean, which forward_speed_mps gives): a speed swing below the clip's (a
+        # lower CV) can be a flattened one, not a steadier gait
+        speed, speed_ref = curves["speed"], curves["speed_ref"]
+        m["forward_speed_corr_ref"] = _stat([np.corrcoef(a, b)[0, 1] for a, b in
+                                             zip(speed, speed_ref, strict=True)], "cycles")
+        swing = speed - speed_ref
+        swing -= swing.mean(axis=1, keepdims=True)
+        m["forward_speed_rms_ref_mps"] = _stat(np.sqrt(np.mean(swing**2, axis=1)), "cycles")
         band = curves["q"].std(axis=0, ddof=1).mean(axis=0) if n_right > 1 else [np.nan] * 3
         for k, name in enumerate(c.GAIT_JOINTS):
             m[f"{name}_band_deg"] = float(band[k])

@@ -91,12 +91,17 @@ def strain_map(curves: dict, edges: np.ndarray, rest: np.ndarray, path: Path,
     return path
 
 
-def overlay(all_curves: dict, key: str, ylabel: str, title: str, path: Path) -> Path:
-    """One curve set (`key`) of each variant, mean +- SE over cycles, on one axis."""
+def overlay(all_curves: dict, key: str, ylabel: str, title: str, path: Path,
+            ref_key: str | None = None) -> Path:
+    """One curve set (`key`) of each variant, mean +- SE over cycles, on one axis; with
+    `ref_key`, dashed, the mean of what each variant's clip asks over the same cycles."""
     fig, ax = plt.subplots(figsize=(5, 3.2))
     for variant, curves in all_curves.items():
         if key in curves and len(curves[key]):
             _band(ax, curves[key], variant, COLORS.get(variant))
+        if ref_key and len(curves.get(ref_key, [])):
+            ax.plot(PCT, curves[ref_key].mean(axis=0), "--", color=COLORS.get(variant),
+                    label=f"{variant}'s clip")
     ax.set(xlabel="gait cycle (%)", ylabel=ylabel, title=title)
     _legend(ax)
     return _save(fig, path)
