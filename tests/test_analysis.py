@@ -307,15 +307,15 @@ def test_report_builds_from_a_short_rollout(reference_report):
         assert 1.15 < curves["speed_ref"].mean() < 1.35, curves["speed_ref"].mean()
         assert 0.03 < np.mean(curves["speed_ref"].std(axis=1) / curves["speed_ref"].mean(
             axis=1)) < 0.12
-    assert "| the reference's centre of mass, over the same samples |" in text
-    for v in ("rigid", "flex"):  # the body's speed against the clip's, cycle by cycle:
-        # playback prescribes the horizontal motion, so they agree (measured: correlation
-        # 0.998-0.999, 3-4 mm/s; the clip's frames are interpolated, the body's differenced)
+        # the body's speed against the clip's, cycle by cycle: playback prescribes the
+        # horizontal motion, so they agree (measured: correlation 0.998-0.999, 3-4 mm/s; the
+        # clip's frames are interpolated, the body's differenced)
         corr, rms = (saved[v][k]["mean"] for k in ("forward_speed_corr_ref",
                                                     "forward_speed_rms_ref_mps"))
         assert corr > 0.99 and 0.0 < rms < 0.01, (v, corr, rms)
         assert abs(saved[v]["forward_speed_cv"]["mean"]
                    - saved[v]["forward_speed_cv_ref"]["mean"]) < 0.002
+    assert "| the reference's centre of mass, over the same samples |" in text
     assert "| the same, RMS difference about each cycle's mean (m/s) |" in text
     assert "strain_max_compression" in saved["flex"] and "strain_max_compression" not in saved[
         "rigid"]
